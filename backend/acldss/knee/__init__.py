@@ -1,0 +1,1 @@
+"""The knee engine: model file, compiled model, forces, and the two solvers."""

@@ -1,0 +1,74 @@
+"""Cartilage and bone surfaces generated with trimesh from the model file's dimensions.
+
+A tibial compartment is an elliptical patch (plateau_ap x plateau_ml) of a spherical
+dish, tilted by the posterior slope about the medio-lateral axis and centred on
+``plateau_center_mm``; its faces carry the contact springs.  The femoral condyles are
+spheres (contact is computed on them analytically); their meshes, and the simple bone
+shapes, are for display.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from .schema import Compartment, KneeSpec
+
+MM = 1e-3
+
+
+def _disk_grid(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unit-disk vertices (N,2) and triangles of an n x n grid squeezed onto the disk."""
+    s = np.linspace(-1.0, 1.0, n + 1)
+    u, w = np.meshgrid(s, s, indexing="ij")
+    x = u * np.sqrt(1.0 - 0.5 * w * w)
+    y = w * np.sqrt(1.0 - 0.5 * u * u)
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return np.stack([x.ravel(), y.ravel()], axis=1), faces
+
+
+def plateau_mesh(c: Compartment) -> trimesh.Trimesh:
+    """Tibial cartilage surface of one compartment, in metres, tibia frame, normals up."""
+    disk, faces = _disk_grid(c.mesh_divisions)
+    ax = disk[:, 0] * c.plateau_ap_mm / 2
+    az = disk[:, 1] * c.plateau_ml_mm / 2
+    rho2 = ax * ax + az * az
+    r = c.plateau_dish_radius_mm
+    ay = np.zeros_like(ax) if r == 0 else np.sign(r) * (abs(r) - np.sqrt(r * r - rho2))
+    slope = np.radians(c.posterior_slope_deg)
+    x = ax * np.cos(slope) - ay * np.sin(slope)
+    y = ax * np.sin(slope) + ay * np.cos(slope)
+    vertices = (np.stack([x, y, az], axis=1) + c.plateau_center_mm) * MM
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    if mesh.face_normals[:, 1].mean() < 0:
+        mesh.invert()
+    return mesh
+
+
+def condyle_mesh(c: Compartment) -> trimesh.Trimesh:
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=c.condyle_radius_mm * MM)
+    sphere.apply_translation(np.array(c.condyle_center_mm) * MM)
+    return sphere
+
+
+def bone_meshes(spec: KneeSpec) -> dict[str, trimesh.Trimesh]:
+    """Schematic femur and tibia for display: shafts plus condyles and a plateau slab."""
+    comps = spec.contact.compartments
+    shaft_r = 14 * MM
+    femur_shaft = trimesh.creation.cylinder(radius=shaft_r, segment=[[0, 0.02, 0], [0.01, 0.30, 0]])
+    condyles = [trimesh.creation.icosphere(3, radius=(c.condyle_radius_mm - spec.contact.thickness_mm / 2) * MM)
+                for c in comps]
+    for mesh, c in zip(condyles, comps):
+        mesh.apply_translation(np.array(c.condyle_center_mm) * MM)
+    top = min(c.plateau_center_mm[1] for c in comps) - spec.contact.thickness_mm / 2
+    width = max(c.plateau_center_mm[2] + c.plateau_ml_mm / 2 for c in comps) - min(
+        c.plateau_center_mm[2] - c.plateau_ml_mm / 2 for c in comps)
+    slab = trimesh.creation.box(extents=[0.05, 0.012, width * MM])
+    slab.apply_translation([0, (top - 6) * MM, 0])
+    tibia_shaft = trimesh.creation.cylinder(radius=shaft_r, segment=[[0, (top - 10) * MM, 0], [0, -0.40, 0]])
+    return {
+        "femur": trimesh.util.concatenate([femur_shaft, *condyles]),
+        "tibia": trimesh.util.concatenate([slab, tibia_shaft]),
+    }

@@ -1,0 +1,208 @@
+"""The compiled knee: immutable SI arrays made once from a model file.
+
+Variants (an ACL-deficient knee, changed bundle parameters, an added graft) are new
+models made by pure functions from another; nothing here is edited in place, so a model
+can be shared by parallel sweeps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from . import ligaments as lig
+from .contact import ContactSurface, foundation_modulus
+from .geometry import plateau_mesh
+from .kinematics import COORDINATES, tibia_pose
+from .paths import PatellaTrack, PathSet
+from .schema import DEFAULT_MODEL, ROTATIONS, Bundle, KneeSpec, load_spec
+
+MM = 1e-3
+DEG = np.pi / 180.0
+
+
+@dataclass(frozen=True)
+class Bundles:
+    names: tuple[str, ...]
+    stiffness: np.ndarray  # N per unit strain
+    zero_load_length: np.ndarray  # m
+    reference_length: np.ndarray  # m
+    damping: np.ndarray  # N s
+
+
+@dataclass(frozen=True)
+class Muscles:
+    names: tuple[str, ...]
+    fmax: np.ndarray
+    optimal_length: np.ndarray
+    slack_length: np.ndarray
+    pennation: np.ndarray
+    activation: np.ndarray
+
+
+@dataclass(frozen=True)
+class KneeModel:
+    spec: KneeSpec
+    bundles: Bundles
+    muscles: Muscles
+    paths: PathSet  # bundles first, then muscles
+    contact: ContactSurface
+    tibia_mass: float
+    tibia_com: np.ndarray
+    tibia_inertia: np.ndarray  # (3,3) about the com
+    gravity: np.ndarray
+    damping: np.ndarray  # (6,) per coordinate, pinocchio order
+    lower: np.ndarray
+    upper: np.ndarray
+    load_point: np.ndarray
+    arthrometer_point: np.ndarray
+
+    @property
+    def n_bundles(self) -> int:
+        return len(self.bundles.names)
+
+    @cached_property
+    def content_hash(self) -> str:
+        """Hash of the model's defining data (its spec), for caching and provenance."""
+        text = json.dumps(self.spec.model_dump(mode="json"), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _path_points(bundle: Bundle) -> list[tuple[str, np.ndarray | None]]:
+    via = [(p.body, np.array(p.point_mm) * MM) for p in bundle.via]
+    return [("femur", np.array(bundle.femur_mm) * MM), *via, ("tibia", np.array(bundle.tibia_mm) * MM)]
+
+
+def _coordinate_arrays(spec: KneeSpec):
+    by_name = {c.name: c for c in spec.joint.coordinates}
+    lower, upper, damping = np.empty(6), np.empty(6), np.empty(6)
+    for i, name in enumerate(COORDINATES):
+        c = by_name[name]
+        scale = DEG if name in ROTATIONS else MM
+        lower[i], upper[i] = c.range[0] * scale, c.range[1] * scale
+        damping[i] = c.damping
+    return lower, upper, damping
+
+
+def _contact(spec: KneeSpec) -> ContactSurface:
+    c = spec.contact
+    meshes = [plateau_mesh(comp) for comp in c.compartments]
+    return ContactSurface(
+        centroids=np.concatenate([m.triangles_center for m in meshes]),
+        areas=np.concatenate([m.area_faces for m in meshes]),
+        compartment=np.concatenate([np.full(len(m.faces), k) for k, m in enumerate(meshes)]),
+        sphere_centers=np.array([comp.condyle_center_mm for comp in c.compartments]) * MM,
+        sphere_radii=np.array([comp.condyle_radius_mm for comp in c.compartments]) * MM,
+        modulus=foundation_modulus(c.youngs_modulus_mpa * 1e6, c.poisson_ratio),
+        thickness=c.thickness_mm * MM,
+        nonlinear=c.law == "nonlinear",
+        dissipation=c.dissipation_s_per_m,
+    )
+
+
+def _patella(spec: KneeSpec) -> PatellaTrack:
+    p = spec.patella
+    return PatellaTrack(np.array(p.center_mm) * MM, p.radius_mm * MM, p.angle_at_extension_deg * DEG,
+                        p.rotation_per_flexion)
+
+
+def _tension_elements(spec: KneeSpec, patella: PatellaTrack) -> tuple[Bundles, Muscles, PathSet]:
+    paths = [_path_points(b) for b in spec.ligaments]
+    paths += [[(p.body, None if p.point_mm is None else np.array(p.point_mm) * MM) for p in m.path]
+              for m in spec.muscles]
+    pathset = PathSet.build(paths, patella)
+    n = len(spec.ligaments)
+    zero = np.zeros((1, 6))
+    geometric = pathset.evaluate(tibia_pose(zero), zero).lengths[0, :n]
+    given = np.array([b.reference_length_mm * MM if b.reference_length_mm else np.nan for b in spec.ligaments])
+    reference = np.where(np.isnan(given), geometric, given) if n else geometric
+    strain = np.array([b.reference_strain for b in spec.ligaments])
+    bundles = Bundles(
+        names=tuple(b.name for b in spec.ligaments),
+        stiffness=np.array([b.stiffness_n for b in spec.ligaments]),
+        zero_load_length=lig.zero_load_length(reference, strain),
+        reference_length=reference,
+        damping=np.array([b.damping_n_s for b in spec.ligaments]),
+    )
+    ms = spec.muscles
+    muscles = Muscles(
+        names=tuple(m.name for m in ms),
+        fmax=np.array([m.max_isometric_force_n for m in ms]),
+        optimal_length=np.array([m.optimal_fiber_length_mm for m in ms]) * MM,
+        slack_length=np.array([m.tendon_slack_length_mm for m in ms]) * MM,
+        pennation=np.array([m.pennation_deg for m in ms]) * DEG,
+        activation=np.array([m.activation for m in ms]),
+    )
+    return bundles, muscles, pathset
+
+
+def compile_model(spec: KneeSpec) -> KneeModel:
+    patella = _patella(spec)
+    bundles, muscles, pathset = _tension_elements(spec, patella)
+    lower, upper, damping = _coordinate_arrays(spec)
+    ixx, iyy, izz, ixy, ixz, iyz = spec.tibia.inertia_kg_m2
+    return KneeModel(
+        spec=spec,
+        bundles=bundles,
+        muscles=muscles,
+        paths=pathset,
+        contact=_contact(spec),
+        tibia_mass=spec.tibia.mass_kg,
+        tibia_com=np.array(spec.tibia.com_mm) * MM,
+        tibia_inertia=np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]),
+        gravity=np.array(spec.gravity.vector_m_per_s2),
+        damping=damping,
+        lower=lower,
+        upper=upper,
+        load_point=np.array(spec.landmarks.lachman_load_mm) * MM,
+        arthrometer_point=np.array(spec.landmarks.arthrometer_mm) * MM,
+    )
+
+
+def load_model(path: str | Path | None = None) -> KneeModel:
+    return compile_model(load_spec(path or DEFAULT_MODEL))
+
+
+def with_spec(model: KneeModel, spec: KneeSpec) -> KneeModel:
+    """A model with a changed spec, re-using the contact surface when it is unchanged."""
+    if spec.contact != model.spec.contact:
+        return compile_model(spec)
+    patella = _patella(spec)
+    bundles, muscles, pathset = _tension_elements(spec, patella)
+    return dataclasses.replace(model, spec=spec, bundles=bundles, muscles=muscles, paths=pathset)
+
+
+def without(model: KneeModel, *names: str) -> KneeModel:
+    """The model with the named bundles removed (``without(m, "aACL", "pACL")``: ACL-deficient)."""
+    unknown = set(names) - set(model.bundles.names)
+    if unknown:
+        raise KeyError(f"no bundles named {sorted(unknown)}")
+    kept = [b for b in model.spec.ligaments if b.name not in names]
+    return with_spec(model, model.spec.model_copy(update={"ligaments": kept}))
+
+
+def acl_deficient(model: KneeModel) -> KneeModel:
+    return without(model, "aACL", "pACL")
+
+
+def with_bundles(model: KneeModel, *bundles: Bundle) -> KneeModel:
+    """The model with bundles added, or replaced where a name already exists (a graft)."""
+    new = {b.name: b for b in bundles}
+    kept = [new.pop(b.name, b) for b in model.spec.ligaments]
+    spec = model.spec.model_copy(update={"ligaments": kept + list(new.values())})
+    return with_spec(model, KneeSpec.model_validate(spec.model_dump()))
+
+
+def with_bundle_changes(model: KneeModel, name: str, **changes) -> KneeModel:
+    """The model with one bundle's fields changed (e.g. ``stiffness_n=2000``)."""
+    current = {b.name: b for b in model.spec.ligaments}
+    if name not in current:
+        raise KeyError(f"no bundle named {name!r}")
+    updated = Bundle.model_validate({**current[name].model_dump(), **changes})
+    return with_bundles(model, updated)

@@ -1,0 +1,256 @@
+"""The knee model file: a declarative, versioned TOML document validated on load.
+
+Units are in the key names (``_mm``, ``_deg``, ``_n``, ``_kg``...); the engine converts
+to SI when it compiles the file (see ``model.py``).  Numbers taken from the literature
+carry a ``source`` next to them.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+SCHEMA_VERSION = 1
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+BUNDLE_NAMES = ("aACL", "pACL", "aPCL", "pPCL", "aMCL", "iMCL", "pMCL", "aDMCL", "pDMCL", "LCL")
+ROTATIONS = ("flexion", "adduction", "internal_rotation")
+TRANSLATIONS = ("anterior", "superior", "lateral")
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _finite(cls, value):
+        for x in value if isinstance(value, list) else [value]:
+            if isinstance(x, float) and not math.isfinite(x):
+                raise ValueError("must be a finite number")
+        return value
+
+
+class ReferenceSubject(Strict):
+    """The body size the generic geometry stands for (scaling starts from it)."""
+
+    height_m: Positive
+    mass_kg: Positive
+    source: str = ""
+
+
+class Tibia(Strict):
+    """Tibia with the shank and foot rigidly attached (ankle held neutral)."""
+
+    mass_kg: Positive
+    com_mm: Vec3
+    inertia_kg_m2: Annotated[list[float], Field(min_length=6, max_length=6)] = Field(
+        description="about the centre of mass, tibia axes: Ixx, Iyy, Izz, Ixy, Ixz, Iyz"
+    )
+    source: str = ""
+
+
+class Coordinate(Strict):
+    name: str
+    range: Annotated[list[float], Field(min_length=2, max_length=2)]
+    unit: Literal["deg", "mm"]
+    damping: NonNegative = Field(description="N·s/m for translations, N·m·s/rad for rotations")
+
+    @model_validator(mode="after")
+    def _range_ordered(self):
+        if not self.range[0] < self.range[1]:
+            raise ValueError("range must be [lower, upper] with lower < upper")
+        return self
+
+
+class Joint(Strict):
+    coordinates: list[Coordinate]
+    reference_pose: str = "all six coordinates zero: full extension"
+
+    @model_validator(mode="after")
+    def _grood_suntay(self):
+        names = tuple(c.name for c in self.coordinates)
+        if names != ROTATIONS + TRANSLATIONS:
+            raise ValueError(f"coordinates must be, in Grood-Suntay order, {list(ROTATIONS + TRANSLATIONS)}")
+        for c in self.coordinates:
+            want = "deg" if c.name in ROTATIONS else "mm"
+            if c.unit != want:
+                raise ValueError(f"coordinate {c.name} must be in {want}")
+        return self
+
+
+class PathPoint(Strict):
+    body: Literal["femur", "tibia", "patella"]
+    point_mm: Vec3 | None = Field(default=None, description="in the body's frame; none for the patella")
+
+    @model_validator(mode="after")
+    def _point_given(self):
+        if (self.body == "patella") != (self.point_mm is None):
+            raise ValueError("point_mm is required on femur and tibia, and not allowed on the patella")
+        return self
+
+
+class Bundle(Strict):
+    """A ligament bundle (or graft): a Blankevoort 1991 spring along a path."""
+
+    name: str
+    femur_mm: Vec3
+    tibia_mm: Vec3
+    via: list[PathPoint] = Field(default_factory=list, description="from the femur towards the tibia")
+    stiffness_n: Positive = Field(description="force per unit strain (k of eq. 3.1)")
+    reference_strain: Annotated[float, Field(ge=-0.5, le=0.5)]
+    reference_length_mm: Positive | None = Field(
+        default=None, description="length at the reference pose; default: the path's length there"
+    )
+    damping_n_s: NonNegative = 0.003
+    source: str = ""
+
+    @field_validator("via")
+    @classmethod
+    def _no_patella(cls, via):
+        if any(p.body == "patella" for p in via):
+            raise ValueError("a ligament cannot pass through the patella")
+        return via
+
+
+class Compartment(Strict):
+    """One tibiofemoral compartment: a spherical condyle on a sloped, dished plateau."""
+
+    name: str
+    condyle_center_mm: Vec3 = Field(description="centre of the condyle's cartilage sphere, femur frame")
+    condyle_radius_mm: Positive
+    plateau_center_mm: Vec3 = Field(description="centre of the plateau cartilage surface, tibia frame")
+    plateau_ap_mm: Positive
+    plateau_ml_mm: Positive
+    plateau_dish_radius_mm: float = Field(
+        description="radius of the plateau's spherical dish: >0 concave, <0 convex, 0 flat"
+    )
+    posterior_slope_deg: Annotated[float, Field(ge=-5, le=20)]
+    mesh_divisions: Annotated[int, Field(ge=4, le=80)] = 20
+    source: str = ""
+
+    @model_validator(mode="after")
+    def _dish_fits(self):
+        r = abs(self.plateau_dish_radius_mm)
+        if r and r <= max(self.plateau_ap_mm, self.plateau_ml_mm) / 2:
+            raise ValueError("plateau_dish_radius_mm must exceed half the plateau size (or be 0)")
+        return self
+
+
+class Contact(Strict):
+    law: Literal["linear", "nonlinear"] = "linear"
+    youngs_modulus_mpa: Positive
+    poisson_ratio: Annotated[float, Field(ge=0, lt=0.5)]
+    thickness_mm: Positive = Field(description="lumped cartilage thickness of both surfaces")
+    dissipation_s_per_m: NonNegative = Field(description="Hunt-Crossley c: p = p_elastic (1 + 1.5 c d')")
+    compartments: list[Compartment]
+    source: str = ""
+
+
+class Patella(Strict):
+    """The patella as a point moving on a circle about a femoral axis parallel to z.
+
+    Not a body: its angle is a fixed fraction of knee flexion, as OpenSim's gait models
+    move the quadriceps' patellar path point with the knee angle.
+    """
+
+    center_mm: Vec3
+    radius_mm: Positive
+    angle_at_extension_deg: float = Field(description="from +x towards +y, seen from lateral")
+    rotation_per_flexion: Annotated[float, Field(gt=0, le=1.5)]
+    source: str = ""
+
+
+class Muscle(Strict):
+    """Hill-type musculotendon unit, rigid tendon, Thelen 2003 force-length curves."""
+
+    name: str
+    path: list[PathPoint] = Field(min_length=2)
+    max_isometric_force_n: Positive
+    optimal_fiber_length_mm: Positive
+    tendon_slack_length_mm: Positive
+    pennation_deg: Annotated[float, Field(ge=0, lt=60)]
+    activation: Annotated[float, Field(ge=0, le=1)] = 0.02
+    source: str = ""
+
+    @model_validator(mode="after")
+    def _crosses_knee(self):
+        bodies = {p.body for p in self.path}
+        if "tibia" not in bodies or not bodies & {"femur", "patella"}:
+            raise ValueError("path must join the femur (or patella) to the tibia")
+        return self
+
+
+class Landmarks(Strict):
+    """Named tibial points for loads and measurements (tibia frame)."""
+
+    lachman_load_mm: Vec3 = Field(description="posterior proximal tibia, where the examiner pulls")
+    arthrometer_mm: Vec3 = Field(description="tibial tubercle, where a KT-1000 reads translation")
+
+
+class Gravity(Strict):
+    orientation: str = "supine"
+    vector_m_per_s2: Vec3 = Field(description="gravity in the femur frame")
+
+
+class KneeSpec(Strict):
+    schema_version: Literal[1]
+    name: str
+    side: Literal["right", "left"]
+    reference_subject: ReferenceSubject
+    tibia: Tibia
+    joint: Joint
+    ligaments: list[Bundle]
+    contact: Contact
+    patella: Patella
+    muscles: list[Muscle]
+    landmarks: Landmarks
+    gravity: Gravity
+
+    @model_validator(mode="after")
+    def _unique_names(self):
+        for what, items in (("ligaments", self.ligaments), ("muscles", self.muscles)):
+            names = [i.name for i in items]
+            dup = sorted({n for n in names if names.count(n) > 1})
+            if dup:
+                raise ValueError(f"{what}: duplicate names {dup}")
+        return self
+
+
+class ModelFileError(ValueError):
+    """A model file that cannot be used; ``problems`` holds one line per problem."""
+
+    def __init__(self, path: str, problems: list[str]):
+        self.problems = problems
+        super().__init__(f"{path}: " + "; ".join(problems))
+
+
+def parse_spec(data: dict, origin: str = "<model>") -> KneeSpec:
+    try:
+        return KneeSpec.model_validate(data)
+    except ValidationError as err:
+        problems = []
+        for e in err.errors():
+            where = ".".join(str(p) for p in e["loc"]) or "(file)"
+            problems.append(f"{where}: {e['msg']}")
+        raise ModelFileError(origin, problems) from None
+
+
+def load_spec(path: str | Path) -> KneeSpec:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ModelFileError(str(path), ["file not found"]) from None
+    except tomllib.TOMLDecodeError as err:
+        raise ModelFileError(str(path), [f"not valid TOML: {err}"]) from None
+    return parse_spec(data, str(path))
+
+
+DEFAULT_MODEL = Path(__file__).resolve().parents[3] / "models" / "knee" / "generic.toml"

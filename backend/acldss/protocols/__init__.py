@@ -1,0 +1,1 @@
+"""Simulated clinical tests and motions built on the knee engine."""

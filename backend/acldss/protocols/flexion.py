@@ -1,0 +1,33 @@
+"""Passive flexion-extension: flexion driven, the other five coordinates free, no load
+but gravity and muscle tone; each angle's equilibrium starts from the previous one."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..knee import equilibrium
+from ..knee.model import KneeModel
+from .readout import knee_state
+
+
+def passive_flexion(model: KneeModel, start_deg: float = 80.0, stop_deg: float = 0.0, step_deg: float = 1.0) -> dict:
+    if step_deg <= 0:
+        raise ValueError("step_deg: must be positive")
+    for name, value in (("start_deg", start_deg), ("stop_deg", stop_deg)):
+        if not -5.0 <= value <= 120.0:
+            raise ValueError(f"{name}: must lie between -5 and 120 deg")
+    started = time.perf_counter()
+    count = int(round(abs(stop_deg - start_deg) / step_deg)) + 1
+    angles = np.linspace(start_deg, stop_deg, count)
+    q = equilibrium.unloaded_pose(model, np.radians(angles[0]))
+    points = []
+    for angle in angles:
+        q = equilibrium.solve(model, equilibrium.follow_flexion(model, q, np.radians(angle)))
+        state = knee_state(model, q)
+        coords = state["coordinates"]
+        points.append({"flexion_deg": float(angle),
+                       "anterior_translation_mm": coords["anterior_translation_mm"],
+                       "internal_rotation_deg": coords["internal_rotation_deg"], **state})
+    return {"elapsed_s": time.perf_counter() - started, "points": points}

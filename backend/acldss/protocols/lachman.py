@@ -1,0 +1,132 @@
+"""Simulated Lachman test (dissertation section 3.2.3).
+
+Flexion is held (default 25 deg), the other five coordinates are free, and an anterior
+force, perpendicular to the tibia, pulls on the posterior proximal tibia at each load
+level.  Anterior translation is what an arthrometer reads: the displacement of the
+tibial tubercle relative to the femur, along the tibia's anterior axis, from the unloaded
+pose at the same flexion.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..knee import equilibrium
+from ..knee.dynamics import ForwardSimulation
+from ..knee.equilibrium import ConvergenceError
+from ..knee.forces import ExternalLoad
+from ..knee.kinematics import FLEXION, tibia_pose
+from ..knee.model import KneeModel
+from .readout import knee_state
+
+DEFAULT_FORCES_N = (0.0, 30.0, 67.0, 89.0, 100.0, 134.0)
+ANTERIOR = np.array([1.0, 0.0, 0.0])
+
+
+def lachman_load(model: KneeModel, force_n: float) -> ExternalLoad:
+    return ExternalLoad(model.load_point, ANTERIOR, force_n)
+
+
+def anterior_translation_mm(model: KneeModel, q0: np.ndarray, q: np.ndarray) -> float:
+    pose0, pose = tibia_pose(q0), tibia_pose(q)
+    x0 = pose0.to_femur(model.arthrometer_point[None])[0, 0]
+    x = pose.to_femur(model.arthrometer_point[None])[0, 0]
+    return float((x - x0) @ pose0.R[0, :, 0] * 1e3)
+
+
+def _check_forces(forces_n) -> list[float]:
+    forces = [float(f) for f in forces_n]
+    if not forces or any(not np.isfinite(f) or f < 0 for f in forces):
+        raise ValueError("forces_n: give non-negative, finite forces in N")
+    if any(b <= a for a, b in zip(forces, forces[1:])):
+        raise ValueError("forces_n: forces must increase")
+    return forces
+
+
+def _result(model, flexion_deg, solver, q0, levels, started, extra=None) -> dict:
+    points = []
+    for force, q in levels:
+        state = knee_state(model, q, lachman_load(model, force))
+        coords = state["coordinates"]
+        points.append({
+            "force_n": force,
+            "anterior_translation_mm": anterior_translation_mm(model, q0, q),
+            "internal_rotation_deg": coords["internal_rotation_deg"],
+            "contact_force_n": state["contact_force_n"],
+            **state,
+        })
+    out = {"flexion_deg": flexion_deg, "solver": solver, "elapsed_s": time.perf_counter() - started,
+           "points": points}
+    out.update(extra or {})
+    return out
+
+
+def lachman_static(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N) -> dict:
+    started = time.perf_counter()
+    forces = _check_forces(forces_n)
+    q0 = equilibrium.unloaded_pose(model, np.radians(flexion_deg))
+    levels, q = [], q0
+    for force in forces:
+        q = equilibrium.solve(model, q, lachman_load(model, force)) if force else q0
+        levels.append((force, q))
+    return _result(model, flexion_deg, "static", q0, levels, started)
+
+
+def lachman_dynamic(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N,
+                    settle_s: float = 0.5, ramp_s: float = 1.0, hold_s: float = 0.3,
+                    settled_speed_mm_s: float = 0.5) -> dict:
+    """Settle at zero load, then ramp the force up over ``ramp_s`` in total, holding each
+    level (in spans of ``hold_s``, until the tibia is still) before reading it (``hold_s=0``: one continuous ramp, read as
+    the force passes each level).  The knee starts from its pose at full extension turned to
+    the test flexion, not from the static solution."""
+    started = time.perf_counter()
+    forces = _check_forces(forces_n)
+    flexion = np.radians(flexion_deg)
+    sim = ForwardSimulation(model, {FLEXION: flexion})
+    n = len(sim.free)
+    start = equilibrium.follow_flexion(model, np.zeros(6), flexion)
+    x = np.concatenate([start[sim.free], np.zeros(n)])
+    x = _hold(sim, x, settle_s, None, settled_speed_mm_s, "after settling") if hold_s > 0 else sim.run(x, settle_s)
+    q0, _ = sim._full(x)
+    top = max(forces[-1], 1e-9)
+    levels, previous = [], 0.0
+    for force in forces:
+        if force > previous:
+            duration = ramp_s * (force - previous) / top
+            low = previous
+            x = sim.run(x, duration, lambda t, a=low, d=duration, f=force: lachman_load(model, a + (f - a) * t / d))
+            if hold_s > 0:
+                x = _hold(sim, x, hold_s, lambda t, f=force: lachman_load(model, f), settled_speed_mm_s, f"at {force:g} N")
+        q, _ = sim._full(x)
+        levels.append((force, q))
+        previous = force
+    return _result(model, flexion_deg, "dynamic", q0, levels, started,
+                   {"force_evaluations": sim.evaluations, "settle_s": settle_s, "ramp_s": ramp_s, "hold_s": hold_s})
+
+
+MAX_HOLDS = 8
+
+
+def _hold(sim, x, hold_s, load_at, limit_mm_s, when):
+    """Hold the load in spans of ``hold_s`` until the tibia has stopped, as an examiner waits
+    for the reading to steady; give up after MAX_HOLDS spans."""
+    n = len(sim.free)
+    for _ in range(MAX_HOLDS):
+        x = sim.run(x, hold_s, load_at)
+        speed = float(np.linalg.norm(x[n:n + 3]) * 1e3)
+        if speed <= limit_mm_s:
+            return x
+    raise ConvergenceError(f"the knee had not settled {when}: tibia still moving at {speed:.2g} mm/s")
+
+
+def lachman(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N, solver: str = "static",
+            **options) -> dict:
+    if not 0.0 <= flexion_deg <= 120.0:
+        raise ValueError("flexion_deg: must lie between 0 and 120 deg")
+    if solver == "static":
+        return lachman_static(model, flexion_deg, forces_n)
+    if solver == "dynamic":
+        return lachman_dynamic(model, flexion_deg, forces_n, **options)
+    raise ValueError("solver: must be 'static' or 'dynamic'")

@@ -1,0 +1,45 @@
+"""What a protocol reports at one pose: coordinates in clinical units, every bundle's
+strain and force, contact force, muscle forces."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..knee.forces import ExternalLoad, evaluate
+from ..knee.kinematics import COORDINATES
+from ..knee.model import KneeModel
+
+CLINICAL_NAMES = {
+    "anterior": "anterior_translation_mm",
+    "superior": "superior_translation_mm",
+    "lateral": "lateral_translation_mm",
+    "flexion": "flexion_deg",
+    "adduction": "adduction_deg",
+    "internal_rotation": "internal_rotation_deg",
+}
+
+
+def coordinates_clinical(q: np.ndarray) -> dict[str, float]:
+    return {CLINICAL_NAMES[name]: float(q[i] * 1e3 if i < 3 else np.degrees(q[i]))
+            for i, name in enumerate(COORDINATES)}
+
+
+def knee_state(model: KneeModel, q: np.ndarray, load: ExternalLoad | None = None) -> dict:
+    ev = evaluate(model, q, load=load)
+    n = model.n_bundles
+    contact = ev.contact
+    pa = contact.pressure[0] * model.contact.areas
+    total = float(pa.sum())
+    cop = (pa @ model.contact.centroids / total * 1e3).tolist() if total > 0 else None
+    return {
+        "coordinates": coordinates_clinical(q),
+        "ligaments": {
+            name: {"strain": float(ev.strains[0, i]), "force_n": float(ev.tensions[0, i]),
+                   "length_mm": float(ev.lengths[0, i] * 1e3)}
+            for i, name in enumerate(model.bundles.names)
+        },
+        "muscles": {name: {"force_n": float(ev.tensions[0, n + j])} for j, name in enumerate(model.muscles.names)},
+        "contact_force_n": float(np.linalg.norm(contact.force[0])),
+        "contact_center_of_pressure_mm": cop,
+        "contact_peak_pressure_mpa": float(contact.pressure[0].max() / 1e6),
+    }

@@ -1,0 +1,62 @@
+"""Engine speed, single process: prints each figure against the issue's target.
+
+    python bench/bench_engine.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from acldss.knee.equilibrium import unloaded_pose
+from acldss.knee.forces import evaluate
+from acldss.knee.model import load_model
+from acldss.protocols.flexion import passive_flexion
+from acldss.protocols.lachman import lachman, lachman_load
+
+
+def best_of(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times), float(np.median(times))
+
+
+def main():
+    knee = load_model()
+    q = unloaded_pose(knee, np.radians(25.0))
+    load = lachman_load(knee, 89.0)
+    for _ in range(200):
+        evaluate(knee, q, load=load)
+    n = 2000
+    t = time.perf_counter()
+    for _ in range(n):
+        evaluate(knee, q, load=load)
+    residual = (time.perf_counter() - t) / n
+    batch = np.repeat(q[None], 6, axis=0)
+    t = time.perf_counter()
+    for _ in range(n):
+        evaluate(knee, batch, load=load)
+    jacobian = (time.perf_counter() - t) / n
+
+    static = best_of(lambda: lachman(knee, 25.0, solver="static"), 10)
+    dynamic_ramp = best_of(lambda: lachman(knee, 25.0, [0.0, 134.0], solver="dynamic", hold_s=0.0), 3)
+    dynamic_levels = best_of(lambda: lachman(knee, 25.0, solver="dynamic"), 2)
+    sweep = best_of(lambda: passive_flexion(knee, 80.0, 0.0, 1.0), 5)
+
+    faces = len(knee.contact.areas)
+    print(f"knee: {knee.n_bundles} bundles, {len(knee.muscles.names)} muscles, {faces} contact faces")
+    print(f"equilibrium residual, one pose          {residual * 1e6:8.1f} us   (target <= 100 us)")
+    print(f"  six poses in one batch (a Jacobian)   {jacobian * 1e6:8.1f} us")
+    print(f"quasi-static Lachman, 6 levels           {static[0] * 1e3:8.1f} ms   (target <= 30 ms; median {static[1] * 1e3:.1f})")
+    print(f"dynamic Lachman, settle + 1 s ramp       {dynamic_ramp[0]:8.3f} s    (target <= 0.5 s, aim 0.1 s)")
+    print(f"dynamic Lachman, 6 levels held to rest   {dynamic_levels[0]:8.3f} s")
+    print(f"passive flexion sweep, 81 angles         {sweep[0] * 1e3:8.1f} ms   (target <= 200 ms)")
+    print(f"dynamic / static Lachman                 {dynamic_ramp[0] / static[0]:8.1f} x")
+
+
+if __name__ == "__main__":
+    main()

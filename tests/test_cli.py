@@ -1,0 +1,49 @@
+"""The command line: JSON shapes, tables, and errors with a non-zero exit."""
+
+import json
+import subprocess
+import sys
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "acldss.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_lachman_json_shape():
+    out = run("simulate", "lachman", "--forces", "0,89,134", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["flexion_deg"] == 25 and data["solver"] == "static" and data["elapsed_s"] > 0
+    p = data["points"][-1]
+    assert p["force_n"] == 134
+    for key in ("anterior_translation_mm", "internal_rotation_deg", "contact_force_n"):
+        assert isinstance(p[key], float)
+    assert set(p["ligaments"]) == {"aACL", "pACL", "aPCL", "pPCL", "aMCL", "iMCL", "pMCL", "aDMCL", "pDMCL", "LCL"}
+    assert set(p["ligaments"]["aACL"]) >= {"strain", "force_n"}
+    assert data["points"][2]["anterior_translation_mm"] > data["points"][1]["anterior_translation_mm"] > 0
+
+
+def test_flexion_json_and_acl_deficient():
+    out = run("simulate", "flexion", "--start", "30", "--stop", "0", "--step", "10", "--acl-deficient", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert [p["flexion_deg"] for p in data["points"]] == [30, 20, 10, 0]
+    assert "aACL" not in data["points"][0]["ligaments"]
+
+
+def test_table_output_and_model_check():
+    out = run("simulate", "lachman", "--forces", "0,67")
+    assert out.returncode == 0 and "aACL" in out.stdout and "67.0" in out.stdout
+    out = run("model", "check")
+    assert out.returncode == 0 and "valid" in out.stdout and "pDMCL" in out.stdout
+
+
+def test_bad_input_is_an_error_line_and_nonzero_exit(tmp_path):
+    out = run("simulate", "lachman", "--forces", "50,20")
+    assert out.returncode == 2 and "forces" in out.stderr
+    out = run("simulate", "lachman", "--flexion", "150")
+    assert out.returncode == 2 and "flexion" in out.stderr
+    bad = tmp_path / "knee.toml"
+    bad.write_text('schema_version = 1\nname = "x"\nside = "up"\n')
+    out = run("model", "check", str(bad))
+    assert out.returncode == 2 and "side" in out.stderr and "tibia: Field required" in out.stderr

@@ -1,0 +1,58 @@
+"""Elastic-foundation contact against closed-form sphere-on-plane results."""
+
+import numpy as np
+import pytest
+
+from acldss.knee.contact import ContactSurface, foundation_modulus
+from acldss.knee.geometry import plateau_mesh
+from acldss.knee.kinematics import tibia_pose
+from acldss.knee.schema import Compartment
+
+R, H = 0.016, 0.006
+K = foundation_modulus(10e6, 0.45)
+
+
+def flat_plate(nonlinear: bool) -> ContactSurface:
+    plate = plateau_mesh(Compartment(
+        name="plate", condyle_center_mm=[0, 16, 0], condyle_radius_mm=16, plateau_center_mm=[0, 0, 0],
+        plateau_ap_mm=16, plateau_ml_mm=16, plateau_dish_radius_mm=0, posterior_slope_deg=0, mesh_divisions=80))
+    return ContactSurface(
+        centroids=plate.triangles_center, areas=plate.area_faces, compartment=np.zeros(len(plate.faces), int),
+        sphere_centers=np.array([[0.0, R, 0.0]]), sphere_radii=np.array([R]), modulus=K, thickness=H,
+        nonlinear=nonlinear, dissipation=0.0)
+
+
+def press(surface, depth):
+    """Move the plate up into the sphere by ``depth``."""
+    q = np.zeros((1, 6))
+    q[0, 1] = depth
+    return surface.evaluate(tibia_pose(q))
+
+
+@pytest.mark.parametrize("depth", [0.2e-3, 0.5e-3, 1.0e-3])
+def test_linear_sphere_on_plane(depth):
+    # Springs along the sphere's normal: F = 2 pi c K/h * integral_c^R (R - rho) d rho, c = R - d
+    exact = np.pi * (K / H) * depth ** 2 * (R - depth)
+    state = press(flat_plate(False), depth)
+    assert state.force[0, 1] == pytest.approx(-exact, rel=0.02)
+    assert abs(state.force[0, 0]) < 1e-3 * exact and abs(state.force[0, 2]) < 1e-3 * exact
+    # Winkler's small-overlap result pi K R d^2 / h is within d/R of it
+    assert exact == pytest.approx(np.pi * K * R * depth ** 2 / H, rel=depth / R + 1e-12)
+
+
+@pytest.mark.parametrize("depth", [0.5e-3, 2.0e-3])
+def test_nonlinear_sphere_on_plane(depth):
+    c = R - depth
+    exact = 2 * np.pi * c * K * ((H - depth) * np.log1p(-depth / H) + depth)
+    state = press(flat_plate(True), depth)
+    assert state.force[0, 1] == pytest.approx(-exact, rel=0.02)
+
+
+def test_pressure_peaks_under_the_sphere_and_vanishes_outside():
+    surface = flat_plate(False)
+    depth = 0.5e-3
+    state = press(surface, depth)
+    r = np.hypot(surface.centroids[:, 0], surface.centroids[:, 2])
+    contact_radius = np.sqrt(R ** 2 - (R - depth) ** 2)
+    assert np.all(state.pressure[0, r > contact_radius + 1e-4] == 0)
+    assert state.pressure[0].max() == pytest.approx(K * depth / H, rel=0.01)
