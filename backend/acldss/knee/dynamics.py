@@ -116,7 +116,7 @@ class ForwardSimulation:
         jac[n:, n:] = self.pin_data.ddq_dv + minv @ dtau[:, n:]
         return jac
 
-    def run(self, x0: np.ndarray, duration: float, load_at=None, method: str = "Radau"):
+    def run(self, x0: np.ndarray, duration: float, load_at=None, method: str = "BDF"):
         """Integrate for ``duration`` seconds; ``load_at(t)`` gives the external load or None.
         Returns the final state; raises ConvergenceError if the integrator fails."""
         n = len(self.free)
