@@ -9,7 +9,7 @@ import sys
 import numpy as np
 
 from .knee.equilibrium import ConvergenceError
-from .knee.geometry import plateau_mesh
+from .knee.geometry import bone_meshes, plateau_mesh
 from .knee.model import acl_deficient, compile_model
 from .knee.schema import DEFAULT_MODEL, ModelFileError, load_spec
 
@@ -45,6 +45,8 @@ def cmd_model_check(args) -> int:
         sphere_area = 4 * np.pi * comp.condyle_radius_mm ** 2
         print(f"  {comp.name}: tibial plateau {mesh.area * 1e6:.0f} mm^2 in {len(mesh.faces)} faces; "
               f"femoral condyle sphere r = {comp.condyle_radius_mm:g} mm ({sphere_area:.0f} mm^2)")
+    display = ", ".join(f"{name} {len(mesh.faces)} faces" for name, mesh in bone_meshes(spec).items())
+    print(f"  display meshes: {display}")
     print("\nmuscles (activation):")
     for i, name in enumerate(model.muscles.names):
         print(f"  {name}: {model.muscles.fmax[i]:.0f} N max, activation {model.muscles.activation[i]:g}")

@@ -76,14 +76,14 @@ class ForwardSimulation:
         self._q = q_ref
         self.evaluations = 0
 
-    def _full(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def full_state(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = len(self.free)
         q, v = self._q.copy(), np.zeros(6)
         q[self.free], v[self.free] = x[:n], x[n:]
         return q, v
 
     def generalized_forces(self, x: np.ndarray, load: ExternalLoad | None) -> np.ndarray:
-        q, v = self._full(x)
+        q, v = self.full_state(x)
         self.evaluations += 1
         return evaluate(self.model, q, v, load, gravity=False).tau[0, self.free]
 
@@ -102,7 +102,7 @@ class ForwardSimulation:
             xk = x.copy()
             if k:
                 xk[k - 1] += h
-            q, v = self._full(xk)
+            q, v = self.full_state(xk)
             qs.append(q)
             vs.append(v)
         tau = evaluate(self.model, np.array(qs), np.array(vs), load, gravity=False).tau[:, self.free]
@@ -132,7 +132,7 @@ class ForwardSimulation:
         sol = solve_ivp(rhs, (0.0, duration), x0, method=method, rtol=self.rtol, atol=self.atol, **implicit)
         if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
             raise ConvergenceError(f"forward simulation failed: {sol.message}")
-        q, _ = self._full(sol.y[:, -1])
+        q, _ = self.full_state(sol.y[:, -1])
         if np.any(q < self.model.lower) or np.any(q > self.model.upper):
             raise ConvergenceError("forward simulation left the joint's range")
         return sol.y[:, -1]

@@ -47,12 +47,6 @@ def plateau_mesh(c: Compartment) -> trimesh.Trimesh:
     return mesh
 
 
-def condyle_mesh(c: Compartment) -> trimesh.Trimesh:
-    sphere = trimesh.creation.icosphere(subdivisions=3, radius=c.condyle_radius_mm * MM)
-    sphere.apply_translation(np.array(c.condyle_center_mm) * MM)
-    return sphere
-
-
 def bone_meshes(spec: KneeSpec) -> dict[str, trimesh.Trimesh]:
     """Schematic femur and tibia for display: shafts plus condyles and a plateau slab."""
     comps = spec.contact.compartments

@@ -43,9 +43,7 @@ class PathSet:
     femur_points: np.ndarray  # (Pf,3)
     tibia_points: np.ndarray  # (Pt,3)
     patella: PatellaTrack
-    seg_a: np.ndarray  # (S,) indices into [femur | tibia | patella] points
-    seg_b: np.ndarray
-    seg_vector: np.ndarray  # (S,P): x @ this gives each segment's end minus start
+    seg_vector: np.ndarray  # (S,P), P = [femur | tibia | patella] points: end minus start of each segment
     incidence: np.ndarray  # (E,S): 1 where segment s belongs to element e
     tibia_action: np.ndarray  # (Pt,S): +1 if the tibia point is a segment's start, -1 its end
     patella_action: np.ndarray  # (S,)
@@ -84,9 +82,7 @@ class PathSet:
             femur_points=np.array(femur, dtype=float).reshape(-1, 3),
             tibia_points=np.array(tibia, dtype=float).reshape(-1, 3),
             patella=patella,
-            seg_a=np.array(seg_a, dtype=int),
             seg_vector=-action.T,
-            seg_b=np.array(seg_b, dtype=int),
             incidence=incidence,
             tibia_action=action[nf : nf + nt],
             patella_action=action[nf + nt],
@@ -111,7 +107,7 @@ class PathSet:
             arm = x[:, nf : nf + nt] - pose.p[:, None, :]
             vel[:, nf : nf + nt] = lin[:, None, :] + np.einsum("ijk,bj,bpk->bpi", LEVI_CIVITA, omega, arm)
             vel[:, -1] = dpat * v[:, FLEXION, None]
-            seg_rate = np.einsum("bsk,bsk->bs", unit, vel[:, self.seg_b] - vel[:, self.seg_a])
+            seg_rate = np.einsum("bsk,bsk->bs", unit, self.seg_vector @ vel)
             rates = seg_rate @ self.incidence.T
         return PathState(x[:, nf : nf + nt], dpat, unit, lengths, rates)
 

@@ -20,7 +20,6 @@ Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
 
-BUNDLE_NAMES = ("aACL", "pACL", "aPCL", "pPCL", "aMCL", "iMCL", "pMCL", "aDMCL", "pDMCL", "LCL")
 ROTATIONS = ("flexion", "adduction", "internal_rotation")
 TRANSLATIONS = ("anterior", "superior", "lateral")
 

@@ -89,7 +89,7 @@ def lachman_dynamic(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAUL
     start = equilibrium.follow_flexion(model, np.zeros(6), flexion)
     x = np.concatenate([start[sim.free], np.zeros(n)])
     x = _hold(sim, x, settle_s, None, settled_speed_mm_s, "after settling") if hold_s > 0 else sim.run(x, settle_s)
-    q0, _ = sim._full(x)
+    q0, _ = sim.full_state(x)
     top = max(forces[-1], 1e-9)
     levels, previous = [], 0.0
     for force in forces:
@@ -99,7 +99,7 @@ def lachman_dynamic(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAUL
             x = sim.run(x, duration, lambda t, a=low, d=duration, f=force: lachman_load(model, a + (f - a) * t / d))
             if hold_s > 0:
                 x = _hold(sim, x, hold_s, lambda t, f=force: lachman_load(model, f), settled_speed_mm_s, f"at {force:g} N")
-        q, _ = sim._full(x)
+        q, _ = sim.full_state(x)
         levels.append((force, q))
         previous = force
     return _result(model, flexion_deg, "dynamic", q0, levels, started,
