@@ -3,7 +3,6 @@ matches Pinocchio's; batching changes nothing."""
 
 import numpy as np
 import pinocchio as pin
-import pytest
 
 from acldss.knee.dynamics import build_pinocchio
 from acldss.knee.forces import evaluate, potential_energy

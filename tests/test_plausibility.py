@@ -47,7 +47,6 @@ def test_acl_carries_most_of_an_anterior_load_near_extension(knee):
     def acl_resistance(q):
         ev = evaluate(knee, q)
         pull = 0.0
-        n = knee.n_bundles
         for name in ("aACL", "pACL"):
             i = knee.bundles.names.index(name)
             # a straight bundle: the force on the tibia points from the tibial to the femoral attachment

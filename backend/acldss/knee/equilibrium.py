@@ -41,7 +41,7 @@ def solve(model: KneeModel, q0, load: ExternalLoad | None = None, free=FREE_BUT_
     q = np.array(q0, dtype=float)
     batch = np.empty((n + 1, 6))
     mu = 1e-6
-    merit = None
+    merit, q_prev = None, q
     for _ in range(max_iter):
         batch[:] = q
         batch[np.arange(1, n + 1), free] += FD_STEP
