@@ -28,16 +28,14 @@ class ConvergenceError(RuntimeError):
     """A solver that did not reach a solution; nothing it computed is returned."""
 
 
-def _scale(free):
-    return np.where(np.array(free) < 3, 1.0, 1.0 / LEVER_M)
-
-
 def solve(model: KneeModel, q0, load: ExternalLoad | None = None, free=FREE_BUT_FLEXION,
           max_iter: int = 100) -> np.ndarray:
     """Configuration with zero generalised force on the ``free`` coordinates, from ``q0``."""
     free = list(free)
     n = len(free)
-    weight = _scale(free)
+    is_translation = np.array(free) < 3
+    weight = np.where(is_translation, 1.0, 1.0 / LEVER_M)
+    tolerance = np.where(is_translation, FORCE_TOL_N, MOMENT_TOL_NM)
     q = np.array(q0, dtype=float)
     batch = np.empty((n + 1, 6))
     mu = 1e-6
@@ -55,7 +53,7 @@ def solve(model: KneeModel, q0, load: ExternalLoad | None = None, free=FREE_BUT_
                 break
             continue
         merit, q_prev = m, q
-        if np.all(np.abs(r[np.array(free) < 3]) < FORCE_TOL_N) and np.all(np.abs(r[np.array(free) >= 3]) < MOMENT_TOL_NM):
+        if np.all(np.abs(r) < tolerance):
             if np.any(q < model.lower) or np.any(q > model.upper):
                 bad = [COORDINATES[i] for i in range(6) if not model.lower[i] <= q[i] <= model.upper[i]]
                 raise ConvergenceError(f"equilibrium lies outside the joint range of {bad}")
