@@ -28,7 +28,7 @@ def test_energy_is_the_integral_of_force():
     strain = np.linspace(-0.05, 0.2, 400)
     h = 1e-7
     force_from_energy = (lig.strain_energy(strain + h, k, l0) - lig.strain_energy(strain - h, k, l0)) / (2 * h * l0)
-    assert np.allclose(force_from_energy, lig.spring_force(strain, k), atol=1e-5)
+    assert np.allclose(force_from_energy, lig.spring_force(strain, k, lig.EPS_L), atol=1e-5)
 
 
 def test_zero_load_length_is_eq_3_3():

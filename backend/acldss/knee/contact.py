@@ -13,10 +13,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-
 import numpy as np
+from numba import njit
 
-from .kinematics import LEVI_CIVITA, Pose, cross_sum
+from .kinematics import Pose
 
 
 def foundation_modulus(youngs_modulus, poisson_ratio):
@@ -37,30 +37,11 @@ class ContactSurface:
     dissipation: float  # c (s/m)
 
     @cached_property
-    def _sums(self) -> np.ndarray:
-        """(F, 4K): row f holds [c_f, 1] in its compartment's block, so that one product
-        with the face weights gives every compartment's weighted centroid sum and total."""
-        k = len(self.sphere_radii)
-        out = np.zeros((len(self.areas), 4 * k))
-        for j in range(4):
-            out[np.arange(len(self.areas)), 4 * self.compartment + j] = (
-                self.centroids[:, j] if j < 3 else 1.0)
-        return out
-
-    @cached_property
-    def _own_sphere(self) -> np.ndarray:
-        """Flat index of (face's compartment, face) in a (K, F) array."""
-        return self.compartment * len(self.areas) + np.arange(len(self.areas))
-
-    @cached_property
-    def _centroid_sq(self) -> np.ndarray:
-        return np.einsum("fk,fk->f", self.centroids, self.centroids)
-
-    def pressure(self, depth):
-        d = np.maximum(depth, 0.0)
-        if self.nonlinear:
-            return -self.modulus * np.log1p(-np.minimum(d, 0.999 * self.thickness) / self.thickness)
-        return self.modulus * d / self.thickness
+    def arrays(self) -> tuple:
+        """What the compiled kernel reads, in the order ``contact_wrench`` takes it."""
+        return (self.centroids, self.areas, self.compartment.astype(np.int64), self.sphere_centers,
+                self.sphere_radii, float(self.modulus), float(self.thickness), bool(self.nonlinear),
+                float(self.dissipation))
 
     def energy_density(self, depth):
         d = np.maximum(depth, 0.0)
@@ -69,43 +50,15 @@ class ContactSurface:
             return self.modulus * ((self.thickness - d) * np.log1p(-d / self.thickness) + d)
         return 0.5 * self.modulus * d * d / self.thickness
 
-    def _sphere_centers_in_tibia(self, pose: Pose) -> np.ndarray:
-        return (self.sphere_centers[None] - pose.p[:, None, :]) @ pose.R
-
-    def _distances(self, centers: np.ndarray) -> np.ndarray:
-        """|c_f - s_k(f)| for every face, by |c|^2 - 2 c.s + |s|^2 (no (B,F,3) temporaries)."""
-        b = centers.shape[0]
-        dots = np.take((centers @ self.centroids.T).reshape(b, -1), self._own_sphere, axis=1)
-        sq = (centers * centers).sum(axis=2)[:, self.compartment]
-        return np.sqrt(np.maximum(self._centroid_sq - 2.0 * dots + sq, 1e-30))
-
     def evaluate(self, pose: Pose, v: np.ndarray | None = None) -> "ContactState":
-        """Worked in the tibia frame, where the faces are fixed and only the sphere centres
-        move: the net force and moment are then weighted sums over constant centroids."""
-        centers = self._sphere_centers_in_tibia(pose)  # (B,K,3)
-        dist = self._distances(centers)
-        depth = self.sphere_radii[self.compartment] - dist
-        pressure = self.pressure(depth)
-        if v is not None and self.dissipation:
-            lin, omega = pose.twist(v)
-            lin_t = (lin[:, None, :] @ pose.R)[:, 0]
-            omega_t = (omega[:, None, :] @ pose.R)[:, 0]
-            center_vel = -lin_t[:, None, :] - np.einsum("ijk,bj,bpk->bpi", LEVI_CIVITA, omega_t, centers)
-            c_dot_v = np.take((center_vel @ self.centroids.T).reshape(len(lin), -1), self._own_sphere, axis=1)
-            s_dot_v = np.einsum("bkj,bkj->bk", centers, center_vel)[:, self.compartment]
-            depth_rate = (c_dot_v - s_dot_v) / dist
-            pressure = pressure * np.maximum(1.0 + 1.5 * self.dissipation * depth_rate, 0.0)
-        w = pressure * self.areas / dist
-        sums = (w @ self._sums).reshape(-1, len(self.sphere_radii), 4)
-        weighted_c, total = sums[:, :, :3], sums[:, :, 3:]
-        force_t = (weighted_c - total * centers).sum(axis=1)
-        moment_t = cross_sum(centers, weighted_c)
-        force = (pose.R @ force_t[:, :, None])[:, :, 0]
-        moment = (pose.R @ moment_t[:, :, None])[:, :, 0]
-        return ContactState(force, moment, depth, pressure)
+        """Contact on a batch of poses (for tests and readouts; the solvers call the kernel)."""
+        b = pose.p.shape[0]
+        moving = v is not None
+        v = np.zeros((b, 6)) if v is None else np.atleast_2d(v)
+        return ContactState(*_contact_batch(pose.R, pose.p, pose.axes, v, moving, *self.arrays))
 
-    def energy(self, pose: Pose) -> np.ndarray:
-        depth = self.sphere_radii[self.compartment] - self._distances(self._sphere_centers_in_tibia(pose))
+    def energy(self, depth: np.ndarray) -> np.ndarray:
+        """Stored energy (J) for per-face depths (B,F)."""
         return self.energy_density(depth) @ self.areas
 
 
@@ -115,3 +68,79 @@ class ContactState:
     moment: np.ndarray  # about the tibia origin (B,3)
     depth: np.ndarray  # per face (B,F), negative where apart
     pressure: np.ndarray  # per face (B,F), Pa
+
+
+@njit(cache=True)
+def face_pressure(depth, modulus, thickness, nonlinear):
+    if depth <= 0.0:
+        return 0.0
+    if nonlinear:
+        return -modulus * np.log1p(-min(depth, 0.999 * thickness) / thickness)
+    return modulus * depth / thickness
+
+
+@njit(cache=True)
+def contact_wrench(R, p, lin, omega, moving, centroids, areas, compartment, sphere_centers, radii,
+                   modulus, thickness, nonlinear, dissipation, depth, pressure, force, moment):
+    """Force and moment (about the tibia origin, femur frame) of all faces on the tibia; fills
+    the per-face ``depth`` and ``pressure``.  Worked in the tibia frame, where the faces are
+    fixed and only the sphere centres (and their velocities) move."""
+    n_k = radii.shape[0]
+    centers = np.zeros((n_k, 3))
+    center_vel = np.zeros((n_k, 3))
+    lin_t, omega_t = np.zeros(3), np.zeros(3)
+    for i in range(3):
+        for j in range(3):
+            lin_t[i] += R[j, i] * lin[j]
+            omega_t[i] += R[j, i] * omega[j]
+    for k in range(n_k):
+        for i in range(3):
+            for j in range(3):
+                centers[k, i] += R[j, i] * (sphere_centers[k, j] - p[j])
+        if moving:
+            c = centers[k]
+            center_vel[k, 0] = -lin_t[0] - (omega_t[1] * c[2] - omega_t[2] * c[1])
+            center_vel[k, 1] = -lin_t[1] - (omega_t[2] * c[0] - omega_t[0] * c[2])
+            center_vel[k, 2] = -lin_t[2] - (omega_t[0] * c[1] - omega_t[1] * c[0])
+    fx = fy = fz = mx = my = mz = 0.0
+    for f in range(areas.shape[0]):
+        k = compartment[f]
+        s = centers[k]
+        dx, dy, dz = centroids[f, 0] - s[0], centroids[f, 1] - s[1], centroids[f, 2] - s[2]
+        dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+        d = radii[k] - dist
+        depth[f] = d
+        if d <= 0.0:
+            pressure[f] = 0.0
+            continue
+        pr = face_pressure(d, modulus, thickness, nonlinear)
+        if moving and dissipation > 0.0:
+            rate = (dx * center_vel[k, 0] + dy * center_vel[k, 1] + dz * center_vel[k, 2]) / dist
+            pr *= max(1.0 + 1.5 * dissipation * rate, 0.0)
+        pressure[f] = pr
+        # the face's force w (c - s) along the sphere's normal, and its moment c x w (c - s) = w s x c
+        w = pr * areas[f] / dist
+        fx += w * dx
+        fy += w * dy
+        fz += w * dz
+        cx, cy, cz = centroids[f, 0], centroids[f, 1], centroids[f, 2]
+        mx += w * (s[1] * cz - s[2] * cy)
+        my += w * (s[2] * cx - s[0] * cz)
+        mz += w * (s[0] * cy - s[1] * cx)
+    for i in range(3):
+        force[i] = R[i, 0] * fx + R[i, 1] * fy + R[i, 2] * fz
+        moment[i] = R[i, 0] * mx + R[i, 1] * my + R[i, 2] * mz
+
+
+@njit(cache=True)
+def _contact_batch(R, p, axes, v, moving, centroids, areas, compartment, sphere_centers, radii,
+                   modulus, thickness, nonlinear, dissipation):
+    b, n_f = p.shape[0], areas.shape[0]
+    force, moment = np.zeros((b, 3)), np.zeros((b, 3))
+    depth, pressure = np.empty((b, n_f)), np.empty((b, n_f))
+    for i in range(b):
+        omega = axes[i].T @ v[i, 3:]
+        contact_wrench(R[i], p[i], v[i, :3], omega, moving, centroids, areas, compartment, sphere_centers,
+                       radii, modulus, thickness, nonlinear, dissipation, depth[i], pressure[i], force[i],
+                       moment[i])
+    return force, moment, depth, pressure

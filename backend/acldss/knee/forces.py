@@ -1,21 +1,27 @@
 """Generalised forces on the tibia: ligaments, muscles, contact, gravity, an external load.
 
 ``evaluate`` is the one hot path shared by both solvers: a batch of configurations in,
-the generalised forces and every element's state out.  Batching lets the static solver
-build its finite-difference Jacobian in a single call.
+the generalised forces and every element's state out.  Its body is one compiled kernel
+(numba) that walks the batch pose by pose, so a single residual costs a few
+microseconds and a finite-difference Jacobian is one call.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+from numba import njit
 
 from . import ligaments as lig
 from . import muscles as mus
-from .contact import ContactState
-from .kinematics import FLEXION, Pose, cross, cross_matrix, tibia_pose
+from .contact import ContactState, contact_wrench
+from .kinematics import FLEXION, Pose, frame, tibia_pose
+from .ligaments import EPS_L, spring_force, total_force
 from .model import KneeModel
+from .muscles import tendon_force
+from .paths import path_geometry, path_scratch, path_wrench
 
 
 @dataclass(frozen=True)
@@ -26,72 +32,116 @@ class ExternalLoad:
     direction: np.ndarray  # tibia frame, unit
     magnitude_n: float | np.ndarray
 
-    def wrench(self, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
-        arm = np.einsum("bij,j->bi", pose.R, self.point)
-        force = np.einsum("bij,j->bi", pose.R, self.direction) * np.reshape(self.magnitude_n, (-1, 1))
-        return force, cross(arm, force)
-
 
 @dataclass(frozen=True)
 class Evaluation:
+    q: np.ndarray  # (B,6)
     tau: np.ndarray  # (B,6)
-    pose: Pose
     lengths: np.ndarray  # bundles then muscles (B,E)
     strains: np.ndarray  # bundles (B,n)
     tensions: np.ndarray  # bundles then muscles (B,E)
     contact: ContactState
 
+    @cached_property
+    def pose(self) -> Pose:
+        return tibia_pose(self.q)
 
-def gravity_wrench(model: KneeModel, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
-    weight = model.tibia_mass * model.gravity
-    return weight, (pose.R @ model.tibia_com) @ cross_matrix(weight)
+
+def _kernel_arrays(model: KneeModel) -> tuple:
+    """Everything the kernel reads of a model, cached on it (models are immutable)."""
+    cached = model.__dict__.get("_kernel_arrays")
+    if cached is None:
+        b, m = model.bundles, model.muscles
+        cached = (*model.paths.arrays, b.zero_load_length, b.stiffness, b.damping, m.fmax, m.optimal_length,
+                  m.slack_length, m.pennation, m.activation, *model.contact.arrays, float(model.tibia_mass),
+                  model.tibia_com, model.gravity, model.damping)
+        model.__dict__["_kernel_arrays"] = cached
+    return cached
 
 
 def evaluate(model: KneeModel, q, v=None, load: ExternalLoad | None = None, gravity: bool = True) -> Evaluation:
     """Forces at configurations ``q`` (B,6) and, for damping, rates ``v`` (B,6)."""
-    q = np.atleast_2d(q)
-    if v is not None:
-        v = np.atleast_2d(v)
-    pose = tibia_pose(q)
-    path = model.paths.evaluate(pose, q, v)
-    n = model.n_bundles
-    b, m = model.bundles, model.muscles
-    strain = path.lengths[:, :n] / b.zero_load_length - 1.0
-    tension = np.empty_like(path.lengths)
-    if path.rates is None:
-        tension[:, :n] = lig.spring_force(strain, b.stiffness)
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    b = q.shape[0]
+    moving = v is not None
+    v = np.atleast_2d(np.asarray(v, dtype=float)) if moving else np.zeros((b, 6))
+    if load is None:
+        point, direction, magnitude = np.zeros(3), np.zeros(3), np.zeros(b)
     else:
-        tension[:, :n] = lig.total_force(strain, path.rates[:, :n] / b.zero_load_length, b.stiffness, b.damping)
-    tension[:, n:] = mus.tendon_force(path.lengths[:, n:], m.fmax, m.optimal_length, m.slack_length,
-                                      m.pennation, m.activation)
-    force, moment, patella_flexion = model.paths.wrench(pose, path, tension)
-    contact = model.contact.evaluate(pose, v)
-    force, moment = force + contact.force, moment + contact.moment
-    if gravity:
-        gf, gm = gravity_wrench(model, pose)
-        force, moment = force + gf, moment + gm
-    if load is not None:
-        lf, lm = load.wrench(pose)
-        force, moment = force + lf, moment + lm
-    tau = pose.generalized(force, moment)
-    tau[:, FLEXION] += patella_flexion
-    if v is not None:
-        tau -= model.damping * v
-    return Evaluation(tau, pose, path.lengths, strain, tension, contact)
+        point, direction = load.point, load.direction
+        magnitude = np.broadcast_to(np.asarray(load.magnitude_n, dtype=float), (b,))
+    n_faces = len(model.contact.areas)
+    tau = np.empty((b, 6))
+    lengths, tensions = np.empty((b, model.paths.n_elements)), np.empty((b, model.paths.n_elements))
+    depth, pressure = np.empty((b, n_faces)), np.empty((b, n_faces))
+    contact_force, contact_moment = np.empty((b, 3)), np.empty((b, 3))
+    _forces(q, v, moving, gravity, point, direction, magnitude, model.n_bundles, *path_scratch(model.paths),
+            tau, lengths, tensions, depth, pressure, contact_force, contact_moment, *_kernel_arrays(model))
+    strains = lengths[:, : model.n_bundles] / model.bundles.zero_load_length - 1.0
+    return Evaluation(q, tau, lengths, strains, tensions,
+                      ContactState(contact_force, contact_moment, depth, pressure))
+
+
+@njit(cache=True)
+def _forces(q, v, moving, gravity, load_point, load_direction, load_magnitude, n_bundles, x, vel, unit, rates,
+            tau, lengths, tensions, depth, pressure, contact_force, contact_moment,
+            femur_points, tibia_points, pat_center, pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner,
+            zero_load_length, stiffness, ligament_damping, fmax, opt, slack, pennation, activation,
+            centroids, areas, compartment, sphere_centers, radii, modulus, thickness, nonlinear, dissipation,
+            mass, com, gravity_vector, coordinate_damping):
+    R, axes = np.empty((3, 3)), np.empty((3, 3))
+    n_femur, n_tibia = femur_points.shape[0], tibia_points.shape[0]
+    for i in range(q.shape[0]):
+        frame(q[i], R, axes)
+        p = q[i, :3]
+        lin = v[i, :3]
+        omega = axes.T @ v[i, 3:]
+        dpos = path_geometry(R, p, lin, omega, moving, q[i, FLEXION], v[i, FLEXION], femur_points, tibia_points,
+                             pat_center, pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner, lengths[i],
+                             rates, x, vel, unit)
+        for e in range(n_bundles):
+            strain = lengths[i, e] / zero_load_length[e] - 1.0
+            if moving:
+                tensions[i, e] = total_force(strain, rates[e] / zero_load_length[e], stiffness[e],
+                                             ligament_damping[e], EPS_L)
+            else:
+                tensions[i, e] = spring_force(strain, stiffness[e], EPS_L)
+        for j in range(fmax.shape[0]):
+            tensions[i, n_bundles + j] = tendon_force(lengths[i, n_bundles + j], fmax[j], opt[j], slack[j],
+                                                      pennation[j], activation[j])
+        force, moment = np.zeros(3), np.zeros(3)
+        patella_flexion = path_wrench(p, n_femur, n_tibia, seg_start, seg_end, owner, x, unit, tensions[i], dpos,
+                                      force, moment)
+        contact_wrench(R, p, lin, omega, moving, centroids, areas, compartment, sphere_centers, radii, modulus,
+                       thickness, nonlinear, dissipation, depth[i], pressure[i], contact_force[i],
+                       contact_moment[i])
+        force += contact_force[i]
+        moment += contact_moment[i]
+        if gravity:
+            weight = mass * gravity_vector
+            arm = R @ com
+            force += weight
+            moment += np.cross(arm, weight)
+        if load_magnitude[i] != 0.0:
+            applied = (R @ load_direction) * load_magnitude[i]
+            force += applied
+            moment += np.cross(R @ load_point, applied)
+        tau[i, :3] = force
+        tau[i, 3:] = axes @ moment
+        tau[i, FLEXION] += patella_flexion
+        if moving:
+            tau[i] -= coordinate_damping * v[i]
 
 
 def potential_energy(model: KneeModel, q) -> np.ndarray:
     """Stored energy of ligaments, muscles, contact and gravity (J); its negative gradient
     is ``evaluate(...).tau`` without damping or external load."""
-    q = np.atleast_2d(q)
-    pose = tibia_pose(q)
-    lengths = model.paths.evaluate(pose, q).lengths
+    ev = evaluate(model, q)
     n = model.n_bundles
     b, m = model.bundles, model.muscles
-    strain = lengths[:, :n] / b.zero_load_length - 1.0
-    energy = lig.strain_energy(strain, b.stiffness, b.zero_load_length).sum(axis=1)
-    energy += mus.elastic_energy(lengths[:, n:], m.fmax, m.optimal_length, m.slack_length, m.pennation,
+    energy = lig.strain_energy(ev.strains, b.stiffness, b.zero_load_length).sum(axis=1)
+    energy += mus.elastic_energy(ev.lengths[:, n:], m.fmax, m.optimal_length, m.slack_length, m.pennation,
                                  m.activation).sum(axis=1)
-    energy += model.contact.energy(pose)
-    com = np.einsum("bij,j->bi", pose.R, model.tibia_com) + pose.p
+    energy += model.contact.energy(ev.contact.depth)
+    com = np.einsum("bij,j->bi", ev.pose.R, model.tibia_com) + ev.pose.p
     return energy - model.tibia_mass * com @ model.gravity

@@ -17,29 +17,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 COORDINATES = ("anterior", "superior", "lateral", "flexion", "adduction", "internal_rotation")
 FLEXION = 3
 ROTATION_AXES = ((0.0, 0.0, -1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
-
-LEVI_CIVITA = np.zeros((3, 3, 3))
-LEVI_CIVITA[0, 1, 2] = LEVI_CIVITA[1, 2, 0] = LEVI_CIVITA[2, 0, 1] = 1.0
-LEVI_CIVITA[0, 2, 1] = LEVI_CIVITA[2, 1, 0] = LEVI_CIVITA[1, 0, 2] = -1.0
-
-
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (B,3) arrays (one einsum: far cheaper than np.cross here)."""
-    return np.einsum("ijk,bj,bk->bi", LEVI_CIVITA, a, b)
-
-
-def cross_matrix(w: np.ndarray) -> np.ndarray:
-    """M with a @ M = a x w for row vectors a: crossing with a constant vector as a product."""
-    return np.einsum("ijk,k->ji", LEVI_CIVITA, w)
-
-
-def cross_sum(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Sum over points of a x b for (B,N,3) arrays: the moment of point forces."""
-    return np.einsum("ijk,bpj,bpk->bi", LEVI_CIVITA, a, b)
 
 
 @dataclass(frozen=True)
@@ -60,28 +42,32 @@ class Pose:
         omega = (v[:, None, 3:] @ self.axes)[:, 0]
         return v[:, :3], omega
 
-    def generalized(self, force: np.ndarray, moment: np.ndarray) -> np.ndarray:
-        """Generalised forces (B,6) of a wrench on the tibia: force and moment about its origin."""
-        tau = np.empty((force.shape[0], 6))
-        tau[:, :3] = force
-        tau[:, 3:] = (self.axes @ moment[:, :, None])[:, :, 0]
-        return tau
+
+@njit(cache=True)
+def frame(q, R, axes):
+    """Fill the rotation ``R`` and the Grood-Suntay axes (rows of ``axes``) of one pose ``q``."""
+    ct, st = np.cos(q[3]), np.sin(q[3])
+    ca, sa = np.cos(q[4]), np.sin(q[4])
+    cr, sr = np.cos(q[5]), np.sin(q[5])
+    # R = Rz(-flexion) Rx(adduction) Ry(internal_rotation), written out.
+    R[0, 0], R[0, 1], R[0, 2] = ct * cr + st * sa * sr, st * ca, ct * sr - st * sa * cr
+    R[1, 0], R[1, 1], R[1, 2] = -st * cr + ct * sa * sr, ct * ca, -st * sr - ct * sa * cr
+    R[2, 0], R[2, 1], R[2, 2] = -ca * sr, sa, ca * cr
+    axes[0, 0], axes[0, 1], axes[0, 2] = 0.0, 0.0, -1.0
+    axes[1, 0], axes[1, 1], axes[1, 2] = ct, -st, 0.0
+    axes[2, 0], axes[2, 1], axes[2, 2] = R[0, 1], R[1, 1], R[2, 1]
+
+
+@njit(cache=True)
+def _frames(q):
+    b = q.shape[0]
+    R, axes = np.empty((b, 3, 3)), np.empty((b, 3, 3))
+    for i in range(b):
+        frame(q[i], R[i], axes[i])
+    return R, axes
 
 
 def tibia_pose(q: np.ndarray) -> Pose:
-    q = np.atleast_2d(q)
-    cos, sin = np.cos(q[:, 3:]).T, np.sin(q[:, 3:]).T
-    ct, ca, cr = cos
-    st, sa, sr = sin
-    b = q.shape[0]
-    # R = Rz(-flexion) Rx(adduction) Ry(internal_rotation), written out.
-    R = np.empty((b, 3, 3))
-    ssa, csa = st * sa, ct * sa
-    R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = ct * cr + ssa * sr, st * ca, ct * sr - ssa * cr
-    R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = -st * cr + csa * sr, ct * ca, -st * sr - csa * cr
-    R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = -ca * sr, sa, ca * cr
-    axes = np.zeros((b, 3, 3))
-    axes[:, 0, 2] = -1.0
-    axes[:, 1, 0], axes[:, 1, 1] = ct, -st
-    axes[:, 2] = R[:, :, 1]
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    R, axes = _frames(q)
     return Pose(q[:, :3].copy(), R, axes)

@@ -1,15 +1,18 @@
 """Blankevoort et al. (1991) ligament law, dissertation eq. 3.1-3.3, with OpenSim's damping.
 
-Vectorised over bundles; ``k`` is force per unit strain (N), ``eps_l`` half the transition
-strain (eq. 3.1 uses 2 eps_l as the end of the toe region).  The damping term follows
-OpenSim 4.5's ``Blankevoort1991Ligament``: ``c * strain_rate``, only while the bundle is
-lengthening and taut, blended in linearly over the first 1 % of strain; the total is
-clamped at zero.
+``k`` is force per unit strain (N), ``eps_l`` half the transition strain (eq. 3.1 uses
+2 eps_l as the end of the toe region).  The damping term follows OpenSim 4.5's
+``Blankevoort1991Ligament``: ``c * strain_rate``, only while the bundle is lengthening and
+taut, blended in linearly over the first 1 % of strain; the total is clamped at zero.
+
+The force laws are numba ufuncs: numpy calls them on arrays, and the compiled force
+kernel (``forces.py``) calls the same functions on scalars.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import vectorize
 
 EPS_L = 0.03
 DAMPING_BLEND_STRAIN = 0.01
@@ -20,19 +23,26 @@ def zero_load_length(reference_length, reference_strain):
     return reference_length / (1.0 + reference_strain)
 
 
-def spring_force(strain, k, eps_l=EPS_L):
+@vectorize(["float64(float64, float64, float64)"], cache=True)
+def spring_force(strain, k, eps_l):
     """Eq. 3.1: zero when slack, quadratic toe up to 2 eps_l, then linear."""
-    e = np.maximum(strain, 0.0)
-    return np.where(e <= 2.0 * eps_l, (0.25 / eps_l) * k * e * e, k * (e - eps_l))
+    if strain <= 0.0:
+        return 0.0
+    if strain <= 2.0 * eps_l:
+        return 0.25 * k * strain * strain / eps_l
+    return k * (strain - eps_l)
 
 
+@vectorize(["float64(float64, float64, float64)"], cache=True)
 def damping_force(strain, strain_rate, c):
-    blend = np.clip(strain / DAMPING_BLEND_STRAIN, 0.0, 1.0)
-    return c * np.maximum(strain_rate, 0.0) * blend
+    if strain <= 0.0 or strain_rate <= 0.0:
+        return 0.0
+    return c * strain_rate * min(strain / DAMPING_BLEND_STRAIN, 1.0)
 
 
-def total_force(strain, strain_rate, k, c, eps_l=EPS_L):
-    return np.maximum(spring_force(strain, k, eps_l) + damping_force(strain, strain_rate, c), 0.0)
+@vectorize(["float64(float64, float64, float64, float64, float64)"], cache=True)
+def total_force(strain, strain_rate, k, c, eps_l):
+    return max(spring_force(strain, k, eps_l) + damping_force(strain, strain_rate, c), 0.0)
 
 
 def strain_energy(strain, k, l0, eps_l=EPS_L):

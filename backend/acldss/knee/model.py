@@ -19,7 +19,7 @@ import numpy as np
 from . import ligaments as lig
 from .contact import ContactSurface, foundation_modulus
 from .geometry import plateau_mesh
-from .kinematics import COORDINATES, tibia_pose
+from .kinematics import COORDINATES
 from .paths import PatellaTrack, PathSet
 from .schema import DEFAULT_MODEL, ROTATIONS, Bundle, KneeSpec, load_spec
 
@@ -119,7 +119,7 @@ def _tension_elements(spec: KneeSpec, patella: PatellaTrack) -> tuple[Bundles, M
     pathset = PathSet.build(paths, patella)
     n = len(spec.ligaments)
     zero = np.zeros((1, 6))
-    geometric = pathset.evaluate(tibia_pose(zero), zero).lengths[0, :n]
+    geometric = pathset.lengths(zero)[0, :n]
     given = np.array([b.reference_length_mm * MM if b.reference_length_mm else np.nan for b in spec.ligaments])
     reference = np.where(np.isnan(given), geometric, given) if n else geometric
     strain = np.array([b.reference_strain for b in spec.ligaments])

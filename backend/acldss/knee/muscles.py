@@ -5,12 +5,14 @@ tendon slack length, with constant-thickness pennation.  Force-velocity is left 
 that the quasi-static and dynamic solvers balance the same forces; the muscles here
 only hold tone (default activation 0.02), so the velocity term would be small.
 Curves: Thelen 2003, J Biomech Eng 125:70 (KshapeActive 0.45, KshapePassive 4,
-FmaxMuscleStrain 0.6), as in OpenSim's Thelen2003Muscle.
+FmaxMuscleStrain 0.6), as in OpenSim's Thelen2003Muscle.  The force laws are numba ufuncs,
+shared by numpy callers and the compiled force kernel.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import vectorize
 from scipy.special import erf
 
 GAMMA = 0.45
@@ -18,33 +20,36 @@ K_PE = 4.0
 STRAIN_PE = 0.6
 
 
-def fiber_geometry(mt_length, slack, opt, pennation):
-    """Fibre length and cos(pennation) for a musculotendon length (rigid tendon)."""
+@vectorize(["float64(float64, float64, float64, float64)"], cache=True)
+def fiber_length(mt_length, slack, opt, pennation):
+    """Fibre length for a musculotendon length (rigid tendon, constant-thickness pennation)."""
     height = opt * np.sin(pennation)
-    along = np.maximum(mt_length - slack, 0.0)
-    fiber = np.sqrt(along * along + height * height)
-    return fiber, along / fiber
+    along = max(mt_length - slack, 0.0)
+    return np.sqrt(along * along + height * height)
 
 
+@vectorize(["float64(float64)"], cache=True)
 def active_force_length(norm_len):
     return np.exp(-((norm_len - 1.0) ** 2) / GAMMA)
 
 
+@vectorize(["float64(float64)"], cache=True)
 def passive_force_length(norm_len):
-    stretch = np.maximum(norm_len - 1.0, 0.0)
-    return np.expm1(K_PE * stretch / STRAIN_PE) / np.expm1(K_PE)
+    return np.expm1(K_PE * max(norm_len - 1.0, 0.0) / STRAIN_PE) / np.expm1(K_PE)
 
 
+@vectorize(["float64(float64, float64, float64, float64, float64, float64)"], cache=True)
 def tendon_force(mt_length, fmax, opt, slack, pennation, activation):
-    fiber, cos_p = fiber_geometry(mt_length, slack, opt, pennation)
+    fiber = fiber_length(mt_length, slack, opt, pennation)
     n = fiber / opt
+    cos_p = max(mt_length - slack, 0.0) / fiber
     return fmax * (activation * active_force_length(n) + passive_force_length(n)) * cos_p
 
 
 def elastic_energy(mt_length, fmax, opt, slack, pennation, activation):
     """Work done on the unit from the fibre's shortest length (J); with a rigid tendon the
     tendon force times d(mt length) equals the fibre force times d(fibre length)."""
-    fiber, _ = fiber_geometry(mt_length, slack, opt, pennation)
+    fiber = fiber_length(mt_length, slack, opt, pennation)
     n = fiber / opt
     g = np.sqrt(GAMMA)
     active = 0.5 * np.sqrt(np.pi) * g * erf((n - 1.0) / g)
