@@ -2,7 +2,8 @@ from pathlib import Path
 
 import pytest
 
-from acldss.knee.model import acl_deficient, load_model
+from acldss.knee.model import acl_deficient, load_model, with_spec
+from acldss.knee.schema import Gravity
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 
@@ -10,6 +11,14 @@ SHARED = Path(__file__).resolve().parents[2] / "shared"
 @pytest.fixture(scope="session")
 def knee():
     return load_model()
+
+
+@pytest.fixture(scope="session")
+def hanging_knee(knee):
+    """The generic knee with the shank's weight on it (supine, heel unsupported), for the
+    tests of gravity's forces and energy."""
+    gravity = Gravity(orientation="supine", vector_m_per_s2=[-9.81, 0.0, 0.0])
+    return with_spec(knee, knee.spec.model_copy(update={"gravity": gravity}))
 
 
 @pytest.fixture(scope="session")

@@ -26,7 +26,8 @@ def gravity_energy(model, q):
     return -model.tibia_mass * (pose.R[0] @ model.tibia_com + pose.p[0]) @ model.gravity
 
 
-def test_aba_satisfies_lagrange_equations(knee):
+def test_aba_satisfies_lagrange_equations(hanging_knee):
+    knee = hanging_knee
     pm = build_pinocchio(knee)
     data = pm.createData()
     rng = np.random.default_rng(3)
@@ -49,7 +50,8 @@ def test_aba_satisfies_lagrange_equations(knee):
         assert np.allclose(dp_dt - dT_dq + dV_dq, tau, atol=1e-4 * (1 + np.abs(tau).max()))
 
 
-def test_energy_conserved_without_damping_and_contact(knee):
+def test_energy_conserved_without_damping_and_contact(hanging_knee):
+    knee = hanging_knee
     contact = dataclasses.replace(knee.contact, modulus=0.0, dissipation=0.0)
     bundles = dataclasses.replace(knee.bundles, damping=np.zeros(knee.n_bundles))
     model = dataclasses.replace(knee, contact=contact, bundles=bundles, damping=np.zeros(6))

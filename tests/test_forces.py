@@ -18,7 +18,8 @@ def random_poses(n):
     return q
 
 
-def test_forces_are_minus_the_energy_gradient(knee):
+def test_forces_are_minus_the_energy_gradient(hanging_knee):
+    knee = hanging_knee
     h = 1e-7
     for q in random_poses(6):
         tau = evaluate(knee, q).tau[0]
@@ -30,7 +31,8 @@ def test_forces_are_minus_the_energy_gradient(knee):
         assert np.allclose(tau, -grad, rtol=1e-5, atol=1e-4)
 
 
-def test_gravity_matches_pinocchio(knee):
+def test_gravity_matches_pinocchio(hanging_knee):
+    knee = hanging_knee
     pm = build_pinocchio(knee)
     data = pm.createData()
     for q in random_poses(4):

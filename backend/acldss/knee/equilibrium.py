@@ -2,8 +2,8 @@
 
 Determinacy: where no ligament is taut (an ACL-deficient knee near zero anterior load)
 the knee is still held by muscle tone (activation 0.02 by default), which presses the
-condyles into the dished medial plateau, and by gravity.  Where the stiffness is still
-near-singular, the Levenberg-Marquardt damping makes each solve move the least from its
+condyles into the dished medial plateau (and by gravity, where the model has it).  Where
+the stiffness is still near-singular, the Levenberg-Marquardt damping makes each solve move the least from its
 starting pose (the previous load level or flexion angle), so a load sweep follows the
 continuous branch a forward simulation follows.
 """
@@ -74,6 +74,21 @@ def solve(model: KneeModel, q0, load: ExternalLoad | None = None, free=FREE_BUT_
     raise ConvergenceError(
         f"equilibrium not found in {max_iter} iterations (residual {np.sqrt(merit):.3g} N); "
         "the knee may have no stable pose under this load")
+
+
+def follow_load(model: KneeModel, q_from, load_at, start: float, stop: float, min_step: float = 0.5,
+                free=FREE_BUT_FLEXION) -> np.ndarray:
+    """Equilibrium under ``load_at(stop)`` reached from the one under ``load_at(start)`` at
+    ``q_from``: one step if it converges, else by halving the load increment (down to
+    ``min_step``), so that a steep stretch of the load path is followed, not jumped."""
+    try:
+        return solve(model, q_from, load_at(stop), free)
+    except ConvergenceError:
+        if abs(stop - start) <= min_step:
+            raise
+    middle = 0.5 * (start + stop)
+    q = follow_load(model, q_from, load_at, start, middle, min_step, free)
+    return follow_load(model, q, load_at, middle, stop, min_step, free)
 
 
 def follow_flexion(model: KneeModel, q_from, flexion: float) -> np.ndarray:

@@ -7,7 +7,6 @@ can be shared by parallel sweeps.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
@@ -142,7 +141,8 @@ def _tension_elements(spec: KneeSpec, patella: PatellaTrack) -> tuple[Bundles, M
     return bundles, muscles, pathset
 
 
-def compile_model(spec: KneeSpec) -> KneeModel:
+def compile_model(spec: KneeSpec, contact: ContactSurface | None = None) -> KneeModel:
+    """The model of a spec; ``contact``, if given, is the spec's surface already built."""
     patella = _patella(spec)
     bundles, muscles, pathset = _tension_elements(spec, patella)
     lower, upper, damping = _coordinate_arrays(spec)
@@ -152,7 +152,7 @@ def compile_model(spec: KneeSpec) -> KneeModel:
         bundles=bundles,
         muscles=muscles,
         paths=pathset,
-        contact=_contact(spec),
+        contact=contact or _contact(spec),
         tibia_mass=spec.tibia.mass_kg,
         tibia_com=np.array(spec.tibia.com_mm) * MM,
         tibia_inertia=np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]),
@@ -171,11 +171,7 @@ def load_model(path: str | Path | None = None) -> KneeModel:
 
 def with_spec(model: KneeModel, spec: KneeSpec) -> KneeModel:
     """A model with a changed spec, re-using the contact surface when it is unchanged."""
-    if spec.contact != model.spec.contact:
-        return compile_model(spec)
-    patella = _patella(spec)
-    bundles, muscles, pathset = _tension_elements(spec, patella)
-    return dataclasses.replace(model, spec=spec, bundles=bundles, muscles=muscles, paths=pathset)
+    return compile_model(spec, model.contact if spec.contact == model.spec.contact else None)
 
 
 def without(model: KneeModel, *names: str) -> KneeModel:

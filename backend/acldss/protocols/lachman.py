@@ -10,13 +10,14 @@ pose at the same flexion.
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
 
 from ..knee import equilibrium
 from ..knee.dynamics import ForwardSimulation
 from ..knee.equilibrium import ConvergenceError
-from ..knee.forces import ExternalLoad
+from ..knee.forces import ExternalLoad, evaluate
 from ..knee.kinematics import FLEXION, tibia_pose
 from ..knee.model import KneeModel
 from .readout import knee_state
@@ -67,10 +68,12 @@ def lachman_static(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT
     started = time.perf_counter()
     forces = _check_forces(forces_n)
     q0 = equilibrium.unloaded_pose(model, np.radians(flexion_deg))
-    levels, q = [], q0
+    levels, q, previous = [], q0, 0.0
     for force in forces:
-        q = equilibrium.solve(model, q, lachman_load(model, force)) if force else q0
+        if force:
+            q = equilibrium.follow_load(model, q, partial(lachman_load, model), previous, force)
         levels.append((force, q))
+        previous = force
     return _result(model, flexion_deg, "static", q0, levels, started)
 
 
@@ -119,6 +122,25 @@ def _hold(sim, x, hold_s, load_at, limit_mm_s, when):
         if speed <= limit_mm_s:
             return x
     raise ConvergenceError(f"the knee had not settled {when}: tibia still moving at {speed:.2g} mm/s")
+
+
+def acl_load_share(model: KneeModel, flexion_deg: float, force_n: float) -> float:
+    """The fraction of an anterior load that the ACL's two bundles take up (Woo et al.
+    1999's in-situ force question): the rise, from the unloaded pose to the loaded one, of
+    their tensions' component against the load, over the load."""
+    q0 = equilibrium.unloaded_pose(model, np.radians(flexion_deg))
+    q1 = equilibrium.follow_load(model, q0, partial(lachman_load, model), 0.0, force_n)
+    acl = [model.bundles.names.index(name) for name in ("aACL", "pACL")]
+    tibial = np.array([model.spec.ligaments[i].tibia_mm for i in acl]) * 1e-3
+    femoral = np.array([model.spec.ligaments[i].femur_mm for i in acl]) * 1e-3
+
+    def resistance(q):
+        ev = evaluate(model, q)
+        towards_femur = femoral - ev.pose.to_femur(tibial)[0]  # straight bundles: their line of pull
+        towards_femur /= np.linalg.norm(towards_femur, axis=1, keepdims=True)
+        return -float(ev.tensions[0, acl] @ (towards_femur @ ev.pose.R[0, :, 0]))
+
+    return (resistance(q1) - resistance(q0)) / force_n
 
 
 def lachman(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N, solver: str = "static",
