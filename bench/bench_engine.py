@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from acldss.knee.equilibrium import unloaded_pose
-from acldss.knee.forces import evaluate
+from acldss.knee.forces import Workspace, evaluate
 from acldss.knee.model import load_model
 from acldss.protocols.flexion import passive_flexion
 from acldss.protocols.lachman import lachman, lachman_load
@@ -36,10 +36,15 @@ def main():
     for _ in range(n):
         evaluate(knee, q, load=load)
     residual = (time.perf_counter() - t) / n
-    batch = np.repeat(q[None], 6, axis=0)
+    one, batch = Workspace(knee, 1), Workspace(knee, 6)
+    one.q[:], batch.q[:] = q, q
     t = time.perf_counter()
     for _ in range(n):
-        evaluate(knee, batch, load=load)
+        one.evaluate(False, load)
+    in_workspace = (time.perf_counter() - t) / n
+    t = time.perf_counter()
+    for _ in range(n):
+        batch.evaluate(False, load)
     jacobian = (time.perf_counter() - t) / n
 
     static = best_of(lambda: lachman(knee, 25.0, solver="static"), 10)
@@ -49,7 +54,9 @@ def main():
 
     faces = len(knee.contact.areas)
     print(f"knee: {knee.n_bundles} bundles, {len(knee.muscles.names)} muscles, {faces} contact faces")
-    print(f"equilibrium residual, one pose          {residual * 1e6:8.1f} us   (target <= 100 us)")
+    print(f"equilibrium residual, one pose          {in_workspace * 1e6:8.1f} us   (target <= 100 us; "
+          "in a solver's workspace)")
+    print(f"  the same through evaluate()           {residual * 1e6:8.1f} us   (allocates, returns every state)")
     print(f"  six poses in one batch (a Jacobian)   {jacobian * 1e6:8.1f} us")
     print(f"quasi-static Lachman, 6 levels           {static[0] * 1e3:8.1f} ms   (target <= 30 ms; median {static[1] * 1e3:.1f})")
     print(f"dynamic Lachman, settle + 1 s ramp       {dynamic_ramp[0]:8.3f} s    (target <= 0.5 s, aim 0.1 s)")

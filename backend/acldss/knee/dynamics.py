@@ -3,7 +3,7 @@
 The tibia hangs from the fixed femur on a chain of six 1-DoF joints in the order of
 ``kinematics.COORDINATES`` (three prismatic along the femur's axes, then revolute about
 -z, x, y); only the last body carries mass.  Gravity is Pinocchio's; every other force
-comes from ``forces.evaluate``.  Prescribed coordinates (flexion held during a Lachman
+comes from the force kernel (``forces.Workspace``).  Prescribed coordinates (flexion held during a Lachman
 test) are frozen into the chain's joint placements, so the integrated state holds only the
 free coordinates.
 """
@@ -17,7 +17,7 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from .equilibrium import ConvergenceError
-from .forces import ExternalLoad, evaluate
+from .forces import ExternalLoad, Workspace
 from .kinematics import COORDINATES, ROTATION_AXES
 from .model import KneeModel
 
@@ -74,6 +74,10 @@ class ForwardSimulation:
         self.pin_model = build_pinocchio(self.model, self.held)
         self.pin_data = self.pin_model.createData()
         self._q = q_ref
+        self._one = Workspace(self.model, 1)
+        self._batch = Workspace(self.model, 2 * len(self.free) + 1)
+        for ws in (self._one, self._batch):
+            ws.q[:] = q_ref
         self.evaluations = 0
 
     def full_state(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -83,9 +87,11 @@ class ForwardSimulation:
         return q, v
 
     def generalized_forces(self, x: np.ndarray, load: ExternalLoad | None) -> np.ndarray:
-        q, v = self.full_state(x)
+        n = len(self.free)
+        ws = self._one
+        ws.q[0, self.free], ws.v[0, self.free] = x[:n], x[n:]
         self.evaluations += 1
-        return evaluate(self.model, q, v, load, gravity=False).tau[0, self.free]
+        return ws.evaluate(True, load, gravity=False)[0, self.free]
 
     def acceleration(self, x: np.ndarray, load: ExternalLoad | None) -> np.ndarray:
         n = len(self.free)
@@ -97,15 +103,12 @@ class ForwardSimulation:
         derivative of the applied forces."""
         n = len(self.free)
         h = 1e-7
-        qs, vs = [], []
-        for k in range(2 * n + 1):
-            xk = x.copy()
-            if k:
-                xk[k - 1] += h
-            q, v = self.full_state(xk)
-            qs.append(q)
-            vs.append(v)
-        tau = evaluate(self.model, np.array(qs), np.array(vs), load, gravity=False).tau[:, self.free]
+        ws = self._batch
+        ws.q[:, self.free], ws.v[:, self.free] = x[:n], x[n:]
+        steps = np.arange(n)
+        ws.q[1 + steps, np.array(self.free)] += h
+        ws.v[1 + n + steps, np.array(self.free)] += h
+        tau = ws.evaluate(True, load, gravity=False)[:, self.free]
         self.evaluations += 1
         dtau = (tau[1:] - tau[0]).T / h  # (n, 2n)
         pin.computeABADerivatives(self.pin_model, self.pin_data, x[:n], x[n:], tau[0])

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .forces import ExternalLoad, evaluate
+from .forces import ExternalLoad, Workspace
 from .kinematics import COORDINATES, FLEXION, tibia_pose
 from .model import KneeModel
 
@@ -37,13 +37,13 @@ def solve(model: KneeModel, q0, load: ExternalLoad | None = None, free=FREE_BUT_
     weight = np.where(is_translation, 1.0, 1.0 / LEVER_M)
     tolerance = np.where(is_translation, FORCE_TOL_N, MOMENT_TOL_NM)
     q = np.array(q0, dtype=float)
-    batch = np.empty((n + 1, 6))
+    ws = Workspace(model, n + 1)
     mu = 1e-6
     merit, q_prev = None, q
     for _ in range(max_iter):
-        batch[:] = q
-        batch[np.arange(1, n + 1), free] += FD_STEP
-        tau = evaluate(model, batch, load=load).tau[:, free]
+        ws.q[:] = q
+        ws.q[np.arange(1, n + 1), free] += FD_STEP
+        tau = ws.evaluate(False, load)[:, free]
         r = tau[0]
         m = float(np.sum((r * weight) ** 2))
         if merit is not None and m > merit:  # the last step made things worse: undo it

@@ -59,27 +59,51 @@ def _kernel_arrays(model: KneeModel) -> tuple:
     return cached
 
 
+class Workspace:
+    """Output and scratch arrays for evaluating ``batch`` poses of one model, made once so
+    that a solver's inner loop allocates nothing (ARCHITECTURE.md, "The engine's shape")."""
+
+    def __init__(self, model: KneeModel, batch: int):
+        self.model = model
+        n_elements, n_faces = model.paths.n_elements, len(model.contact.areas)
+        self.q, self.v = np.zeros((batch, 6)), np.zeros((batch, 6))
+        self.magnitude = np.zeros(batch)
+        self.tau = np.empty((batch, 6))
+        self.lengths, self.tensions = np.empty((batch, n_elements)), np.empty((batch, n_elements))
+        self.depth, self.pressure = np.empty((batch, n_faces)), np.empty((batch, n_faces))
+        self.contact_force, self.contact_moment = np.empty((batch, 3)), np.empty((batch, 3))
+        self._scratch = path_scratch(model.paths)
+        self._arrays = _kernel_arrays(model)
+
+    def evaluate(self, moving: bool, load: ExternalLoad | None, gravity: bool = True) -> np.ndarray:
+        """Forces at the configurations in ``self.q`` (and rates ``self.v`` if ``moving``);
+        returns ``self.tau``, which the next call overwrites."""
+        if load is None:
+            point = direction = _NOWHERE
+            self.magnitude[:] = 0.0
+        else:
+            point, direction = load.point, load.direction
+            self.magnitude[:] = load.magnitude_n
+        _forces(self.q, self.v, moving, gravity, point, direction, self.magnitude, self.model.n_bundles,
+                *self._scratch, self.tau, self.lengths, self.tensions, self.depth, self.pressure,
+                self.contact_force, self.contact_moment, *self._arrays)
+        return self.tau
+
+
+_NOWHERE = np.zeros(3)
+
+
 def evaluate(model: KneeModel, q, v=None, load: ExternalLoad | None = None, gravity: bool = True) -> Evaluation:
     """Forces at configurations ``q`` (B,6) and, for damping, rates ``v`` (B,6)."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    b = q.shape[0]
-    moving = v is not None
-    v = np.atleast_2d(np.asarray(v, dtype=float)) if moving else np.zeros((b, 6))
-    if load is None:
-        point, direction, magnitude = np.zeros(3), np.zeros(3), np.zeros(b)
-    else:
-        point, direction = load.point, load.direction
-        magnitude = np.broadcast_to(np.asarray(load.magnitude_n, dtype=float), (b,))
-    n_faces = len(model.contact.areas)
-    tau = np.empty((b, 6))
-    lengths, tensions = np.empty((b, model.paths.n_elements)), np.empty((b, model.paths.n_elements))
-    depth, pressure = np.empty((b, n_faces)), np.empty((b, n_faces))
-    contact_force, contact_moment = np.empty((b, 3)), np.empty((b, 3))
-    _forces(q, v, moving, gravity, point, direction, magnitude, model.n_bundles, *path_scratch(model.paths),
-            tau, lengths, tensions, depth, pressure, contact_force, contact_moment, *_kernel_arrays(model))
-    strains = lengths[:, : model.n_bundles] / model.bundles.zero_load_length - 1.0
-    return Evaluation(q, tau, lengths, strains, tensions,
-                      ContactState(contact_force, contact_moment, depth, pressure))
+    ws = Workspace(model, q.shape[0])
+    ws.q[:] = q
+    if v is not None:
+        ws.v[:] = np.atleast_2d(v)
+    tau = ws.evaluate(v is not None, load, gravity)
+    strains = ws.lengths[:, : model.n_bundles] / model.bundles.zero_load_length - 1.0
+    return Evaluation(q, tau, ws.lengths, strains, ws.tensions,
+                      ContactState(ws.contact_force, ws.contact_moment, ws.depth, ws.pressure))
 
 
 @njit(cache=True)

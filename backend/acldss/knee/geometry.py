@@ -47,6 +47,21 @@ def plateau_mesh(c: Compartment) -> trimesh.Trimesh:
     return mesh
 
 
+def closed_plateau(c: Compartment, depth_mm: float) -> trimesh.Trimesh:
+    """The plateau surface closed into a watertight slab ``depth_mm`` deep (for simulators,
+    such as OpenSim, that want closed contact meshes).  The top keeps the surface's faces
+    in their order, so the slab's first faces are the contact surface's."""
+    top = plateau_mesh(c)
+    n = len(top.vertices)
+    bottom = top.vertices - [0.0, depth_mm * MM, 0.0]
+    edges = top.edges[trimesh.grouping.group_rows(top.edges_sorted, require_count=1)]
+    # each boundary edge (a, b) runs with its top face; its wall turns down and back
+    walls = np.concatenate([np.stack([edges[:, 1], edges[:, 0], edges[:, 0] + n], 1),
+                            np.stack([edges[:, 1], edges[:, 0] + n, edges[:, 1] + n], 1)])
+    faces = np.concatenate([top.faces, top.faces[:, ::-1] + n, walls])
+    return trimesh.Trimesh(np.concatenate([top.vertices, bottom]), faces, process=False)
+
+
 def bone_meshes(spec: KneeSpec) -> dict[str, trimesh.Trimesh]:
     """Schematic femur and tibia for display: shafts plus condyles and a plateau slab."""
     comps = spec.contact.compartments
