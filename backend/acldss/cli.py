@@ -54,6 +54,14 @@ def cmd_model_check(args) -> int:
     return 0
 
 
+def cmd_model_export_osim(args) -> int:
+    from .opensim.export import export_osim
+
+    written = export_osim(_model(args), args.out)
+    print(f"wrote {written[0]} and {len(written) - 1} mesh files beside it")
+    return 0
+
+
 def _print_table(points, key, key_label):
     names = list(points[0]["ligaments"])
     header = f"{key_label:>8s} {'ant mm':>7s} {'int deg':>8s} " + " ".join(f"{n:>13s}" for n in names)
@@ -96,6 +104,10 @@ def parser() -> argparse.ArgumentParser:
     check = model.add_parser("check", help="validate a model file and summarise it")
     check.add_argument("path", nargs="?", help="model file (default: the generic knee)")
     check.set_defaults(func=cmd_model_check)
+    export = model.add_parser("export-osim", help="write the knee as an OpenSim 4 model")
+    export.add_argument("--model", help="model file (default: the generic knee)")
+    export.add_argument("--out", required=True, help="the .osim file to write (meshes go beside it)")
+    export.set_defaults(func=cmd_model_export_osim)
 
     sim = sub.add_parser("simulate", help="run a protocol").add_subparsers(dest="protocol", required=True)
     lach = sim.add_parser("lachman", help="simulated Lachman test")

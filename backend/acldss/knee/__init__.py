@@ -1,1 +1,23 @@
-"""The knee engine: model file, compiled model, forces, and the two solvers."""
+"""The knee engine.
+
+Its force kernel is compiled by numba and cached on disk.  numba keys each cached
+function on its own source file only, so a change to a law it calls in another module
+would run stale code; the cache therefore lives in a folder named by a hash of every
+source file of this package (under ``NUMBA_CACHE_DIR``, else ``~/.cache/acldss/numba``).
+"""
+
+import hashlib
+import os
+from pathlib import Path
+
+import numba
+
+
+def _kernel_cache_dir() -> str:
+    sources = sorted(Path(__file__).parent.glob("*.py"))
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()[:16]
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "acldss", "numba")
+    return os.path.join(base, digest)
+
+
+numba.config.CACHE_DIR = _kernel_cache_dir()

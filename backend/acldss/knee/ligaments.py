@@ -3,7 +3,9 @@
 ``k`` is force per unit strain (N), ``eps_l`` half the transition strain (eq. 3.1 uses
 2 eps_l as the end of the toe region).  The damping term follows OpenSim 4.5's
 ``Blankevoort1991Ligament``: ``c * strain_rate``, only while the bundle is lengthening and
-taut, blended in linearly over the first 1 % of strain; the total is clamped at zero.
+taut, blended in over the first 1 % of strain by Simbody's quintic ``stepUp``
+(10x^3 - 15x^4 + 6x^5, found against OpenSim itself: the shared CSV samples the blend only
+at x = 0.5, where a linear blend agrees too); the total is clamped at zero.
 
 The force laws are numba ufuncs: numpy calls them on arrays, and the compiled force
 kernel (``forces.py``) calls the same functions on scalars.
@@ -37,7 +39,8 @@ def spring_force(strain, k, eps_l):
 def damping_force(strain, strain_rate, c):
     if strain <= 0.0 or strain_rate <= 0.0:
         return 0.0
-    return c * strain_rate * min(strain / DAMPING_BLEND_STRAIN, 1.0)
+    x = min(strain / DAMPING_BLEND_STRAIN, 1.0)
+    return c * strain_rate * x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
 
 
 @vectorize(["float64(float64, float64, float64, float64, float64)"], cache=True)

@@ -212,9 +212,6 @@ def _muscles(forces, controllers, model: KneeModel):
 
 def _contact(forces, geometry, model: KneeModel, out_dir: Path, stem: str) -> list[Path]:
     c = model.contact
-    if c.nonlinear:
-        raise ExportError("contact.law: OpenSim's ElasticFoundationForce is linear; export a model with "
-                          "law = 'linear'")
     written = []
     for k, comp in enumerate(model.spec.contact.compartments):
         mesh_path = out_dir / f"{stem}_{comp.name}_plateau.stl"
@@ -250,8 +247,16 @@ def _damping(forces, model: KneeModel):
             _add(force, "expression", f"-{float(model.damping[i])!r}*qdot")
 
 
+def _check_exportable(model: KneeModel):
+    """Refuse, before writing anything, what OpenSim would only hold with other physics."""
+    if model.contact.nonlinear:
+        raise ExportError("contact.law: OpenSim's ElasticFoundationForce is linear; export a model with "
+                          "law = 'linear'")
+
+
 def export_osim(model: KneeModel, out: str | Path) -> list[Path]:
     """Write ``out`` (.osim) and its meshes beside it; return every file written."""
+    _check_exportable(model)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     stem = out.stem
