@@ -62,6 +62,26 @@ def cmd_model_export_osim(args) -> int:
     return 0
 
 
+def cmd_model_import_osim(args) -> int:
+    from .knee.schema import write_spec
+    from .opensim.importer import OsimImportError, import_osim
+
+    try:
+        result = import_osim(args.path)
+    except OsimImportError as err:
+        for problem in err.problems:
+            print(f"error: {problem}", file=sys.stderr)
+        return 2
+    write_spec(result.spec, args.out)
+    print(f"wrote {args.out}: {len(result.spec.ligaments)} bundles, {len(result.spec.muscles)} muscles, "
+          f"{len(result.spec.contact.compartments)} contact compartments")
+    if result.not_imported:
+        print("not imported as is:")
+        for line in result.not_imported:
+            print(f"  - {line}")
+    return 0
+
+
 def _print_table(points, key, key_label):
     names = list(points[0]["ligaments"])
     header = f"{key_label:>8s} {'ant mm':>7s} {'int deg':>8s} " + " ".join(f"{n:>13s}" for n in names)
@@ -108,6 +128,10 @@ def parser() -> argparse.ArgumentParser:
     export.add_argument("--model", help="model file (default: the generic knee)")
     export.add_argument("--out", required=True, help="the .osim file to write (meshes go beside it)")
     export.set_defaults(func=cmd_model_export_osim)
+    imp = model.add_parser("import-osim", help="read an OpenSim knee into a model file")
+    imp.add_argument("path", help="the .osim file (meshes it names are read from beside it)")
+    imp.add_argument("--out", required=True, help="the model file (.toml) to write")
+    imp.set_defaults(func=cmd_model_import_osim)
 
     sim = sub.add_parser("simulate", help="run a protocol").add_subparsers(dest="protocol", required=True)
     lach = sim.add_parser("lachman", help="simulated Lachman test")

@@ -12,6 +12,7 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
 
+import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 SCHEMA_VERSION = 1
@@ -253,3 +254,21 @@ def load_spec(path: str | Path) -> KneeSpec:
 
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[3] / "models" / "knee" / "generic.toml"
+
+
+def _without_none(value):
+    if isinstance(value, dict):
+        return {k: _without_none(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list):
+        return [_without_none(v) for v in value]
+    return value
+
+
+def write_spec(spec: KneeSpec, path: str | Path) -> None:
+    """Write a model file; written to a temporary file first, so an existing file is
+    either replaced whole or left as it was."""
+    path = Path(path)
+    text = tomli_w.dumps(_without_none(spec.model_dump(mode="json")))
+    temporary = path.with_name(path.name + ".tmp")
+    temporary.write_text(text)
+    temporary.replace(path)

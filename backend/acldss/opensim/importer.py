@@ -1,0 +1,401 @@
+"""Read an OpenSim knee (.osim) into an acldss model file.
+
+What maps: a CustomJoint whose spatial transform is the engine's chain (translations
+along the parent axes, then rotations about -z, x, y, all unit linear functions); the
+parent body becomes the femur, the child the tibia with its mass properties;
+ExpressionBasedCoordinateForce ``-c*qdot`` become coordinate damping;
+Blankevoort1991Ligament become bundles, fibres grouped into one bundle by name prefix
+(``MCL1``, ``MCL2`` -> ``MCL``: mean path points, summed stiffness and damping, mean slack
+length); RigidTendonMuscle, Thelen2003Muscle and Millard2012EquilibriumMuscle become
+muscles (parameters and path; the engine's curves are Thelen's), with their activation
+from a PrescribedController's constant; a MovingPathPoint whose x and y are Sine
+functions of flexion becomes the patella track; an ElasticFoundationForce between a
+ContactSphere on the femur and a ContactMesh on the tibia becomes a compartment, its
+plateau dimensions fitted to the mesh's upper faces and its modulus from the stiffness
+(K = stiffness x thickness).
+
+Everything else is reported by name in ``ImportResult.not_imported``, never dropped in
+silence; what the file cannot say (landmarks, reference subject, cartilage thickness and
+Poisson ratio, a missing patella) is taken from the generic knee and reported too.
+"""
+
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.optimize import least_squares
+
+from ..knee.kinematics import COORDINATES
+from ..knee.schema import DEFAULT_MODEL, KneeSpec, load_spec, parse_spec
+from .export import TRANSFORM_AXES
+
+MUSCLE_TYPES = ("RigidTendonMuscle", "Thelen2003Muscle", "Millard2012EquilibriumMuscle")
+ENGINE_TRANSITION_STRAIN = 0.06
+
+
+@dataclass
+class ImportResult:
+    spec: KneeSpec
+    not_imported: list[str] = field(default_factory=list)
+
+
+class OsimImportError(ValueError):
+    """An .osim file that cannot become a knee model; ``problems`` names each cause."""
+
+    def __init__(self, problems: list[str]):
+        super().__init__("; ".join(problems))
+        self.problems = problems
+
+
+def _floats(element, tag, default=None):
+    found = element.find(tag)
+    if found is None or found.text is None:
+        return default
+    return [float(x) for x in found.text.split()]
+
+
+def _body_of(socket: str | None, frames: dict[str, str]) -> str | None:
+    """The body a socket path names: '/bodyset/tibia', 'tibia_offset' (a joint frame)..."""
+    if socket is None:
+        return None
+    name = socket.rstrip("/").split("/")[-1]
+    return frames.get(name, name)
+
+
+class _Reader:
+    def __init__(self, path: Path):
+        self.path = path
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as err:
+            raise OsimImportError([f"{path}: cannot read ({err})"]) from None
+        # OpenSim names nested classes with '::' in its tags, which XML does not allow
+        text = re.sub(r"<(/?)(\w+)::(\w+)", r"<\1\2__\3", text)
+        try:
+            self.root = ET.fromstring(text).find("Model")
+        except ET.ParseError as err:
+            raise OsimImportError([f"{path.name}: not XML ({err})"]) from None
+        if self.root is None:
+            raise OsimImportError([f"{path.name}: no <Model> element; not an OpenSim model"])
+        self.generic = load_spec(DEFAULT_MODEL)
+        self.skipped: list[str] = []
+        self.problems: list[str] = []
+        self.frames: dict[str, str] = {}
+
+    def components(self, set_tag: str):
+        holder = self.root.find(f"{set_tag}/objects")
+        return [] if holder is None else list(holder)
+
+    # -- joint and bodies ------------------------------------------------------------
+    def joint(self):
+        joints = self.components("JointSet")
+        custom = [j for j in joints if j.tag == "CustomJoint"]
+        for j in joints:
+            if j.tag not in ("CustomJoint", "WeldJoint"):
+                self.skipped.append(f"joint {j.get('name')}: {j.tag} is not imported")
+        if len(custom) != 1:
+            raise OsimImportError([f"jointset: need exactly one CustomJoint (the knee), found {len(custom)}"])
+        joint = custom[0]
+        for frame in joint.findall("frames/PhysicalOffsetFrame"):
+            offset = (_floats(frame, "translation", [0, 0, 0]), _floats(frame, "orientation", [0, 0, 0]))
+            if np.any(np.abs(offset) > 1e-12):
+                self.problems.append(f"joint {joint.get('name')} frame {frame.get('name')}: offset frames "
+                                     "must coincide with their bodies")
+            self.frames[frame.get("name")] = _body_of(frame.findtext("socket_parent"), {})
+        self.femur = _body_of(joint.findtext("socket_parent_frame"), self.frames)
+        self.tibia = _body_of(joint.findtext("socket_child_frame"), self.frames)
+        names = {}
+        axes = joint.findall("SpatialTransform/TransformAxis")
+        for element, (index, axis) in zip(axes, TRANSFORM_AXES, strict=False):
+            coefficients = _floats(element.find("LinearFunction"), "coefficients") if element.find(
+                "LinearFunction") is not None else None
+            got = _floats(element, "axis")
+            if coefficients != [1.0, 0.0] or got is None or not np.allclose(got, axis):
+                self.problems.append(f"joint {joint.get('name')} {element.get('name')}: must be a unit linear "
+                                     f"function about {list(axis)} ({COORDINATES[index]})")
+            names[element.findtext("coordinates", "").strip()] = index
+        if len(axes) != 6:
+            self.problems.append(f"joint {joint.get('name')}: needs six transform axes")
+        self.coordinate_index = names
+        ranges = {}
+        for c in joint.findall("coordinates/Coordinate"):
+            if c.get("name") in names and _floats(c, "range"):
+                ranges[names[c.get("name")]] = _floats(c, "range")
+        return ranges
+
+    def tibia_body(self) -> dict:
+        bodies = {b.get("name"): b for b in self.components("BodySet")}
+        for name in bodies:
+            if name not in (self.femur, self.tibia):
+                self.skipped.append(f"body {name}: only the knee's two bodies are imported")
+        body = bodies.get(self.tibia)
+        if body is None:
+            raise OsimImportError([f"bodyset: the knee's child body {self.tibia!r} is missing"])
+        return {"mass_kg": float(body.findtext("mass")), "com_mm": [x * 1e3 for x in _floats(body, "mass_center")],
+                "inertia_kg_m2": _floats(body, "inertia"), "source": f"imported from {self.path.name}"}
+
+    # -- paths -------------------------------------------------------------------------
+    def body_name(self, socket) -> str | None:
+        body = _body_of(socket, self.frames)
+        return {self.femur: "femur", self.tibia: "tibia"}.get(body)
+
+    def read_path(self, force) -> tuple[list[tuple[str, list[float] | None]], ET.Element | None] | None:
+        """[(body, point_mm)], and the moving point if there is one; None if unreadable."""
+        points, moving = [], None
+        geometry = force.find("GeometryPath")
+        if geometry is None or geometry.find("PathWrapSet/objects") is not None and len(
+                geometry.find("PathWrapSet/objects")):
+            return None
+        for p in geometry.find("PathPointSet/objects") or []:
+            body = self.body_name(p.findtext("socket_parent_frame"))
+            if p.tag == "PathPoint" and body:
+                points.append((body, [x * 1e3 for x in _floats(p, "location")]))
+            elif p.tag == "MovingPathPoint" and body == "femur" and moving is None:
+                points.append(("patella", None))
+                moving = p
+            else:
+                return None
+        return points, moving
+
+
+def _group(name: str) -> str:
+    match = re.fullmatch(r"(.+?)[-_]?\d+", name)
+    return match.group(1) if match else name
+
+
+def _bundles(reader: _Reader) -> list[dict]:
+    groups: dict[str, list] = {}
+    for force in reader.components("ForceSet"):
+        if force.tag != "Blankevoort1991Ligament":
+            continue
+        name = force.get("name")
+        read = reader.read_path(force)
+        if read is None or read[1] is not None or read[0][0][0] != "femur" or read[0][-1][0] != "tibia":
+            reader.skipped.append(f"ligament {name}: its path (wrapping, moving or conditional points, or not "
+                                  "femur to tibia) is not imported")
+            continue
+        transition = float(force.findtext("transition_strain", ENGINE_TRANSITION_STRAIN))
+        if abs(transition - ENGINE_TRANSITION_STRAIN) > 1e-12:
+            reader.skipped.append(f"ligament {name}: transition strain {transition:g} becomes the engine's "
+                                  f"{ENGINE_TRANSITION_STRAIN:g}")
+        groups.setdefault(_group(name), []).append({
+            "points": read[0], "k": float(force.findtext("linear_stiffness")),
+            "slack": float(force.findtext("slack_length")),
+            "damping": float(force.findtext("damping_coefficient", 0.003))})
+    bundles = []
+    for name, fibres in groups.items():
+        shapes = {tuple(body for body, _ in f["points"]) for f in fibres}
+        if len(shapes) != 1:
+            reader.skipped.append(f"ligament {name}: its fibres' paths differ in shape; not imported")
+            continue
+        mean = np.mean([[point for _, point in f["points"]] for f in fibres], axis=0)
+        slack_mm = np.mean([f["slack"] for f in fibres]) * 1e3
+        length_mm = float(np.linalg.norm(np.diff(mean, axis=0), axis=1).sum())  # tibia = femur frame at zero
+        bodies = [body for body, _ in fibres[0]["points"]]
+        bundles.append({
+            "name": name, "femur_mm": mean[0].tolist(), "tibia_mm": mean[-1].tolist(),
+            "via": [{"body": b, "point_mm": p.tolist()} for b, p in zip(bodies[1:-1], mean[1:-1], strict=True)],
+            "stiffness_n": float(sum(f["k"] for f in fibres)),
+            "reference_strain": length_mm / slack_mm - 1.0,
+            "damping_n_s": float(sum(f["damping"] for f in fibres)),
+            "source": f"imported from {reader.path.name}" + (f" ({len(fibres)} fibres)" if len(fibres) > 1 else ""),
+        })
+    return bundles
+
+
+def _activations(reader: _Reader) -> dict[str, float]:
+    out = {}
+    for controller in reader.components("ControllerSet"):
+        if controller.tag != "PrescribedController":
+            reader.skipped.append(f"controller {controller.get('name')}: {controller.tag} is not imported")
+            continue
+        actuators = [a.split("/")[-1] for a in controller.findtext("socket_actuators", "").split()]
+        functions = list(controller.find("FunctionSet/objects") or [])
+        for name, function in zip(actuators, functions, strict=False):
+            if function.tag == "Constant":
+                out[name] = float(function.findtext("value"))
+            else:
+                reader.skipped.append(f"controller {controller.get('name')}: {name}'s {function.tag} control "
+                                      "is not constant; the muscle keeps the default activation")
+    return out
+
+
+def _patella(moving: ET.Element, reader: _Reader) -> dict | None:
+    x, y, z = (moving.find(f"{axis}_location/*") for axis in "xyz")
+    if x is None or y is None or z is None or (x.tag, y.tag, z.tag) != ("Sine", "Sine", "Constant"):
+        return None
+    sx, sy = ({k: float(s.findtext(k)) for k in ("amplitude", "omega", "phase", "offset")} for s in (x, y))
+    if not (np.isclose(sx["amplitude"], sy["amplitude"]) and np.isclose(sx["omega"], sy["omega"])
+            and np.isclose(sx["phase"], sy["phase"] + np.pi / 2) and sx["omega"] < 0):
+        return None
+    return {"center_mm": [sx["offset"] * 1e3, sy["offset"] * 1e3, float(z.findtext("value")) * 1e3],
+            "radius_mm": sx["amplitude"] * 1e3, "angle_at_extension_deg": float(np.degrees(sy["phase"])),
+            "rotation_per_flexion": -sx["omega"], "source": f"imported from {reader.path.name}"}
+
+
+def _muscles(reader: _Reader) -> tuple[list[dict], dict | None]:
+    activation = _activations(reader)
+    muscles, patella = [], None
+    for force in reader.components("ForceSet"):
+        if force.tag not in MUSCLE_TYPES:
+            continue
+        name = force.get("name")
+        read = reader.read_path(force)
+        track = None if read is None or read[1] is None else _patella(read[1], reader)
+        if read is None or (read[1] is not None and track is None):
+            reader.skipped.append(f"muscle {name}: its path (wrapping, conditional points, or a moving point "
+                                  "that is not a circle in flexion) is not imported")
+            continue
+        if track is not None:
+            if patella is not None and any(not np.isclose(patella[k], track[k]).all() for k in track
+                                           if k != "source"):
+                reader.skipped.append(f"muscle {name}: a second, different patella track; not imported")
+                continue
+            patella = track
+        if force.tag != "RigidTendonMuscle":
+            reader.skipped.append(f"muscle {name}: {force.tag}'s tendon and curves become a rigid tendon "
+                                  "with Thelen 2003 curves")
+        muscles.append({
+            "name": name, "path": [{"body": b, "point_mm": p} for b, p in read[0]],
+            "max_isometric_force_n": float(force.findtext("max_isometric_force")),
+            "optimal_fiber_length_mm": float(force.findtext("optimal_fiber_length")) * 1e3,
+            "tendon_slack_length_mm": float(force.findtext("tendon_slack_length")) * 1e3,
+            "pennation_deg": float(np.degrees(float(force.findtext("pennation_angle_at_optimal", 0.0)))),
+            "activation": activation.get(name, 0.02), "source": f"imported from {reader.path.name}"})
+    return muscles, patella
+
+
+def fit_plateau(mesh: trimesh.Trimesh) -> dict:
+    """Plateau centre, size, slope and dish radius of a mesh's upper surface (the faces
+    facing up the tibia): the inverse of ``geometry.plateau_mesh``."""
+    top = mesh.faces[mesh.face_normals[:, 1] > 0.5]
+    vertices = mesh.vertices[np.unique(top)] * 1e3
+    mean = vertices.mean(axis=0)
+    normal = np.linalg.svd(vertices - mean)[2][2]
+    normal *= np.sign(normal[1])
+    slope = float(np.arctan2(-normal[0], normal[1]))
+    c, s = np.cos(slope), np.sin(slope)
+    rel = vertices - mean
+    ax, ay, az = rel[:, 0] * c + rel[:, 1] * s, -rel[:, 0] * s + rel[:, 1] * c, rel[:, 2]
+    rho2 = ax * ax + az * az
+
+    def height(params):
+        kappa, apex = params
+        return apex + kappa * rho2 / (1.0 + np.sqrt(np.maximum(1.0 - kappa * kappa * rho2, 0.0)))
+
+    fit = least_squares(lambda p: height(p) - ay, x0=[0.0, ay.min()])
+    kappa, apex = fit.x
+    center = mean + apex * np.array([-s, c, 0.0])
+    return {"plateau_center_mm": center.tolist(), "plateau_ap_mm": float(np.ptp(ax)),
+            "plateau_ml_mm": float(np.ptp(az)), "posterior_slope_deg": float(np.degrees(slope)),
+            "plateau_dish_radius_mm": 0.0 if abs(kappa) < 1e-6 else float(1.0 / kappa),
+            "mesh_divisions": int(round(np.sqrt(len(top) / 2)))}
+
+
+def _contact(reader: _Reader) -> tuple[dict, list[str]]:
+    geometry = {g.get("name"): g for g in reader.components("ContactGeometrySet")}
+    generic = reader.generic.contact
+    compartments, stiffness, dissipation, used = [], [], [], set()
+    for force in reader.components("ForceSet"):
+        if force.tag != "ElasticFoundationForce":
+            continue
+        params = force.find("ElasticFoundationForce__ContactParametersSet/objects/"
+                            "ElasticFoundationForce__ContactParameters")
+        names = (params.findtext("geometry", "") if params is not None else "").split()
+        parts = [geometry.get(n) for n in names]
+        sphere = next((g for g in parts if g is not None and g.tag == "ContactSphere"
+                       and reader.body_name(g.findtext("socket_frame")) == "femur"), None)
+        plate = next((g for g in parts if g is not None and g.tag == "ContactMesh"
+                      and reader.body_name(g.findtext("socket_frame")) == "tibia"), None)
+        if sphere is None or plate is None or np.any(np.abs(_floats(plate, "location", [0, 0, 0])) > 1e-12):
+            reader.skipped.append(f"contact {force.get('name')}: only a femoral ContactSphere on a tibial "
+                                  "ContactMesh (at the tibia's origin) is imported")
+            continue
+        mesh_path = reader.path.parent / plate.findtext("filename")
+        if not mesh_path.exists():
+            mesh_path = reader.path.parent / "Geometry" / plate.findtext("filename")
+        try:
+            mesh = trimesh.load(mesh_path, force="mesh")
+        except (OSError, ValueError) as err:
+            reader.problems.append(f"contact {force.get('name')}: cannot read mesh {mesh_path.name} ({err})")
+            continue
+        name = re.sub(r"_contact$", "", force.get("name"))
+        compartments.append({"name": name, "condyle_center_mm": [x * 1e3 for x in _floats(sphere, "location")],
+                             "condyle_radius_mm": float(sphere.findtext("radius")) * 1e3, **fit_plateau(mesh),
+                             "source": f"imported from {reader.path.name}: sphere, and plateau fitted to "
+                                       f"{mesh_path.name}"})
+        stiffness.append(float(params.findtext("stiffness")))
+        dissipation.append(float(params.findtext("dissipation")))
+        used.update(names)
+    for name in geometry:
+        if name not in used:
+            reader.skipped.append(f"contact geometry {name}: not part of an imported contact")
+    if not compartments:
+        reader.skipped.append("contact: none imported; the generic knee's contact is used")
+        return generic.model_dump(), []
+    if np.ptp(stiffness) > 1e-9 * max(stiffness) or np.ptp(dissipation) > 1e-12:
+        reader.skipped.append("contact: compartments differ in stiffness or dissipation; their mean is used")
+    nu, h = generic.poisson_ratio, generic.thickness_mm
+    modulus = float(np.mean(stiffness)) * h * 1e-3  # K = stiffness x h
+    youngs = modulus * (1 + nu) * (1 - 2 * nu) / (1 - nu)
+    return ({"law": "linear", "youngs_modulus_mpa": youngs / 1e6, "poisson_ratio": nu, "thickness_mm": h,
+             "dissipation_s_per_m": float(np.mean(dissipation)), "compartments": compartments,
+             "source": f"imported from {reader.path.name}"},
+            ["contact: cartilage thickness and Poisson ratio from the generic knee (the linear law depends on "
+             "their combination with the modulus only)"])
+
+
+def _damping(reader: _Reader) -> dict[int, float]:
+    out = {}
+    for force in reader.components("ForceSet"):
+        if force.tag != "ExpressionBasedCoordinateForce":
+            continue
+        match = re.fullmatch(r"-([0-9.eE+-]+)\*qdot", force.findtext("expression", "").strip())
+        index = reader.coordinate_index.get(force.findtext("coordinate", "").strip())
+        if match and index is not None:
+            out[index] = float(match.group(1))
+        else:
+            reader.skipped.append(f"force {force.get('name')}: only '-c*qdot' coordinate damping is imported")
+    return out
+
+
+def import_osim(path: str | Path) -> ImportResult:
+    reader = _Reader(Path(path))
+    ranges = reader.joint()
+    tibia = reader.tibia_body()
+    bundles = _bundles(reader)
+    muscles, patella = _muscles(reader)
+    contact, notes = _contact(reader)
+    damping = _damping(reader)
+    for force in reader.components("ForceSet"):
+        if force.tag not in ("Blankevoort1991Ligament", "ElasticFoundationForce", "ExpressionBasedCoordinateForce",
+                             *MUSCLE_TYPES):
+            reader.skipped.append(f"force {force.get('name')}: {force.tag} is not imported")
+    if reader.problems:
+        raise OsimImportError(reader.problems)
+    generic = reader.generic
+    coordinates = []
+    for c in generic.joint.coordinates:
+        i = COORDINATES.index(c.name)
+        scale = 1e3 if i < 3 else 180.0 / np.pi
+        coordinates.append({"name": c.name, "unit": c.unit, "damping": damping.get(i, 0.0),
+                            "range": [v * scale for v in ranges[i]] if i in ranges else c.range})
+    if patella is None:
+        notes.append("patella: no moving path point; the generic knee's track is used")
+    notes += ["landmarks (Lachman load point, arthrometer) and reference subject: from the generic knee",
+              "side: taken as right (OpenSim does not say)"]
+    gravity = _floats(reader.root, "gravity", [0.0, -9.80665, 0.0])
+    data = {
+        "schema_version": 1, "name": reader.root.get("name"), "side": "right",
+        "reference_subject": generic.reference_subject.model_dump(), "tibia": tibia,
+        "joint": {"coordinates": coordinates}, "ligaments": bundles, "contact": contact,
+        "patella": patella or generic.patella.model_dump(), "muscles": muscles,
+        "landmarks": generic.landmarks.model_dump(),
+        "gravity": {"orientation": "imported", "vector_m_per_s2": gravity},
+    }
+    return ImportResult(parse_spec(data, str(path)), reader.skipped + notes)
