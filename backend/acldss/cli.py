@@ -82,6 +82,64 @@ def cmd_model_import_osim(args) -> int:
     return 0
 
 
+def _progress_bar(fraction: float, message: str) -> None:
+    if sys.stderr.isatty():
+        filled = int(30 * fraction)
+        print(f"\r[{'#' * filled}{'.' * (30 - filled)}] {fraction * 100:3.0f}% {message:50s}", end="",
+              file=sys.stderr, flush=True)
+
+
+def cmd_calibrate(args) -> int:
+    from pathlib import Path
+
+    from .calibration import calibrate
+    from .calibration.inputs import Patient, read_lachman, read_mri, read_patient
+    from .knee.schema import write_spec
+
+    generic = load_spec(args.model or DEFAULT_MODEL)
+    reference = generic.reference_subject
+    patient = read_patient(args.patient) if args.patient else Patient(
+        height_m=reference.height_m, mass_kg=reference.mass_kg, side=generic.side)
+    injured = read_lachman(args.lachman, "injured")
+    contralateral = read_lachman(args.contralateral, "contralateral") if args.contralateral else None
+    mri = read_mri(args.mri) if args.mri else None
+    result = calibrate(generic, patient, injured, contralateral, mri, starts=args.starts, seed=args.seed,
+                       progress=_progress_bar)
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
+    summary = result.summary()
+    if args.out:
+        out = Path(args.out)
+        twin = out.with_name(f"{out.stem}-intact-twin{out.suffix or '.toml'}")
+        write_spec(result.injured, out)
+        write_spec(result.intact_twin, twin)
+        summary["model_files"] = {"injured": str(out), "intact_twin": str(twin)}
+    if args.json:
+        print(json.dumps(summary, indent=1))
+        return 0
+    print(f"fit RMS {summary['rms_mm']:.3f} mm over {len(summary['points'])} points; {summary['starts']} starts, "
+          f"{summary['near_optimal']} near-optimal, {summary['evaluations']} simulations, "
+          f"{summary['elapsed_s']:.1f} s")
+    print(f"{'force N':>8s} {'measured mm':>12s} {'fitted mm':>10s}")
+    for p in summary["points"]:
+        print(f"{p['force_n']:8.1f} {p['measured_mm']:12.2f} {p['fitted_mm']:10.2f}")
+    flagged = set(summary["unidentifiable"])
+    print(f"\n{'bundle':8s} {'k N':>8s} {'ref strain':>11s}   (* the test cannot identify it)")
+    for name, v in summary["parameters"].items():
+        k_flag = "*" if f"{name}.stiffness_n" in flagged else " "
+        s_flag = "*" if f"{name}.reference_strain" in flagged else " "
+        print(f"{name:8s} {v['stiffness_n']:8.0f}{k_flag} {v['reference_strain']:10.3f}{s_flag}")
+    check = summary["dynamic_check"]
+    print(f"\ndynamic solver at the optimum: max difference {check['max_difference_mm']:.3f} mm "
+          f"({'agrees' if check['agrees'] else 'DISAGREES'})")
+    twin = summary["intact_twin"]
+    print("intact twin: " + (f"ACL fitted to the contralateral test, RMS {twin['rms_mm']:.3f} mm"
+                             if "rms_mm" in twin else twin["acl"]))
+    for label, path in summary.get("model_files", {}).items():
+        print(f"wrote {label}: {path}")
+    return 0
+
+
 def _print_table(points, key, key_label):
     names = list(points[0]["ligaments"])
     header = f"{key_label:>8s} {'ant mm':>7s} {'int deg':>8s} " + " ".join(f"{n:>13s}" for n in names)
@@ -133,6 +191,18 @@ def parser() -> argparse.ArgumentParser:
     imp.add_argument("--out", required=True, help="the model file (.toml) to write")
     imp.set_defaults(func=cmd_model_import_osim)
 
+    cal = sub.add_parser("calibrate", help="fit the knee to a patient's Lachman test (eq. 3.7)")
+    cal.add_argument("--lachman", required=True, help="the injured knee's test: CSV or JSON")
+    cal.add_argument("--contralateral", help="the healthy knee's test: CSV or JSON")
+    cal.add_argument("--patient", help="JSON: height_m, mass_kg, side (sex, birth_year)")
+    cal.add_argument("--mri", help="JSON: acl_length_mm, pcl_length_mm, mcl_length_mm, lcl_length_mm")
+    cal.add_argument("--model", help="generic model file (default: the generic knee)")
+    cal.add_argument("--starts", type=int, default=8, help="optimiser starts (default 8)")
+    cal.add_argument("--seed", type=int, default=0, help="seed of the Sobol starts (default 0)")
+    cal.add_argument("--out", help="write the calibrated knee here, and its intact twin beside it")
+    cal.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    cal.set_defaults(func=cmd_calibrate)
+
     sim = sub.add_parser("simulate", help="run a protocol").add_subparsers(dest="protocol", required=True)
     lach = sim.add_parser("lachman", help="simulated Lachman test")
     lach.add_argument("--flexion", type=float, default=25.0, help="knee flexion in degrees (default 25)")
@@ -166,6 +236,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConvergenceError as err:
         print(f"error: simulation did not converge: {err}", file=sys.stderr)
         return 3
+    except KeyboardInterrupt:
+        print("\ninterrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

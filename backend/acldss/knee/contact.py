@@ -18,6 +18,8 @@ from numba import njit
 
 from .kinematics import Pose
 
+CELLS_PER_SIDE = 6
+
 
 def foundation_modulus(youngs_modulus, poisson_ratio):
     nu = poisson_ratio
@@ -39,9 +41,28 @@ class ContactSurface:
     @cached_property
     def arrays(self) -> tuple:
         """What the compiled kernel reads, in the order ``contact_wrench`` takes it."""
-        return (self.centroids, self.areas, self.compartment.astype(np.int64), self.sphere_centers,
-                self.sphere_radii, float(self.modulus), float(self.thickness), bool(self.nonlinear),
-                float(self.dissipation))
+        return (self.centroids, self.areas, self.compartment.astype(np.int64), *self._cells(),
+                self.sphere_centers, self.sphere_radii, float(self.modulus), float(self.thickness),
+                bool(self.nonlinear), float(self.dissipation))
+
+    def _cells(self, per_side: int = CELLS_PER_SIDE):
+        """Faces grouped into a per_side x per_side grid per compartment (in the plateau's
+        x-z plane), each cell with a sphere bounding its face centroids: a cell whose
+        bounding sphere lies outside the condyle's sphere holds no face in contact."""
+        groups = []
+        for k in range(len(self.sphere_radii)):
+            faces = np.flatnonzero(self.compartment == k)
+            xz = self.centroids[faces][:, [0, 2]]
+            low, high = xz.min(axis=0), xz.max(axis=0)
+            cell = np.minimum(((xz - low) / np.maximum(high - low, 1e-12) * per_side).astype(int), per_side - 1)
+            key = cell[:, 0] * per_side + cell[:, 1]
+            groups += [(k, faces[key == c]) for c in range(per_side * per_side) if np.any(key == c)]
+        order = np.concatenate([faces for _, faces in groups])
+        start = np.cumsum([0] + [len(faces) for _, faces in groups])
+        center = np.array([self.centroids[faces].mean(axis=0) for _, faces in groups])
+        radius = np.array([np.linalg.norm(self.centroids[faces] - c, axis=1).max()
+                           for (_, faces), c in zip(groups, center, strict=True)])
+        return order, start, center, radius, np.array([k for k, _ in groups], dtype=np.int64)
 
     def energy_density(self, depth):
         d = np.maximum(depth, 0.0)
@@ -55,7 +76,7 @@ class ContactSurface:
         b = pose.p.shape[0]
         moving = v is not None
         v = np.zeros((b, 6)) if v is None else np.atleast_2d(v)
-        return ContactState(*_contact_batch(pose.R, pose.p, pose.axes, v, moving, *self.arrays))
+        return ContactState(*_contact_batch(pose.R, pose.p, pose.axes, v, moving, True, *self.arrays))
 
     def energy(self, depth: np.ndarray) -> np.ndarray:
         """Stored energy (J) for per-face depths (B,F)."""
@@ -80,11 +101,14 @@ def face_pressure(depth, modulus, thickness, nonlinear):
 
 
 @njit(cache=True)
-def contact_wrench(R, p, lin, omega, moving, centroids, areas, compartment, sphere_centers, radii,
-                   modulus, thickness, nonlinear, dissipation, depth, pressure, force, moment):
-    """Force and moment (about the tibia origin, femur frame) of all faces on the tibia; fills
-    the per-face ``depth`` and ``pressure``.  Worked in the tibia frame, where the faces are
-    fixed and only the sphere centres (and their velocities) move."""
+def contact_wrench(R, p, lin, omega, moving, every_face, centroids, areas, compartment, cell_faces, cell_start,
+                   cell_center, cell_radius, cell_compartment, sphere_centers, radii, modulus, thickness,
+                   nonlinear, dissipation, depth, pressure, force, moment):
+    """Force and moment (about the tibia origin, femur frame) of all faces on the tibia.
+    With ``every_face`` it fills every face's ``depth`` and ``pressure``; without, it skips
+    the cells that cannot touch the condyle and leaves their faces' entries unset (the
+    solvers need only the wrench).  Worked in the tibia frame, where the faces are fixed
+    and only the sphere centres (and their velocities) move."""
     n_k = radii.shape[0]
     centers = np.zeros((n_k, 3))
     center_vel = np.zeros((n_k, 3))
@@ -103,44 +127,50 @@ def contact_wrench(R, p, lin, omega, moving, centroids, areas, compartment, sphe
             center_vel[k, 1] = -lin_t[1] - (omega_t[2] * c[0] - omega_t[0] * c[2])
             center_vel[k, 2] = -lin_t[2] - (omega_t[0] * c[1] - omega_t[1] * c[0])
     fx = fy = fz = mx = my = mz = 0.0
-    for f in range(areas.shape[0]):
-        k = compartment[f]
+    for cell in range(cell_start.shape[0] - 1):
+        k = cell_compartment[cell]
         s = centers[k]
-        dx, dy, dz = centroids[f, 0] - s[0], centroids[f, 1] - s[1], centroids[f, 2] - s[2]
-        dist = np.sqrt(dx * dx + dy * dy + dz * dz)
-        d = radii[k] - dist
-        depth[f] = d
-        if d <= 0.0:
-            pressure[f] = 0.0
+        gx, gy, gz = cell_center[cell, 0] - s[0], cell_center[cell, 1] - s[1], cell_center[cell, 2] - s[2]
+        if not every_face and np.sqrt(gx * gx + gy * gy + gz * gz) - cell_radius[cell] >= radii[k]:
             continue
-        pr = face_pressure(d, modulus, thickness, nonlinear)
-        if moving and dissipation > 0.0:
-            rate = (dx * center_vel[k, 0] + dy * center_vel[k, 1] + dz * center_vel[k, 2]) / dist
-            pr *= max(1.0 + 1.5 * dissipation * rate, 0.0)
-        pressure[f] = pr
-        # the face's force w (c - s) along the sphere's normal, and its moment c x w (c - s) = w s x c
-        w = pr * areas[f] / dist
-        fx += w * dx
-        fy += w * dy
-        fz += w * dz
-        cx, cy, cz = centroids[f, 0], centroids[f, 1], centroids[f, 2]
-        mx += w * (s[1] * cz - s[2] * cy)
-        my += w * (s[2] * cx - s[0] * cz)
-        mz += w * (s[0] * cy - s[1] * cx)
+        for index in range(cell_start[cell], cell_start[cell + 1]):
+            f = cell_faces[index]
+            dx, dy, dz = centroids[f, 0] - s[0], centroids[f, 1] - s[1], centroids[f, 2] - s[2]
+            dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+            d = radii[k] - dist
+            depth[f] = d
+            if d <= 0.0:
+                pressure[f] = 0.0
+                continue
+            pr = face_pressure(d, modulus, thickness, nonlinear)
+            if moving and dissipation > 0.0:
+                rate = (dx * center_vel[k, 0] + dy * center_vel[k, 1] + dz * center_vel[k, 2]) / dist
+                pr *= max(1.0 + 1.5 * dissipation * rate, 0.0)
+            pressure[f] = pr
+            # the face's force w (c - s) along the sphere's normal, and its moment c x w (c - s) = w s x c
+            w = pr * areas[f] / dist
+            fx += w * dx
+            fy += w * dy
+            fz += w * dz
+            cx, cy, cz = centroids[f, 0], centroids[f, 1], centroids[f, 2]
+            mx += w * (s[1] * cz - s[2] * cy)
+            my += w * (s[2] * cx - s[0] * cz)
+            mz += w * (s[0] * cy - s[1] * cx)
     for i in range(3):
         force[i] = R[i, 0] * fx + R[i, 1] * fy + R[i, 2] * fz
         moment[i] = R[i, 0] * mx + R[i, 1] * my + R[i, 2] * mz
 
 
 @njit(cache=True)
-def _contact_batch(R, p, axes, v, moving, centroids, areas, compartment, sphere_centers, radii,
-                   modulus, thickness, nonlinear, dissipation):
+def _contact_batch(R, p, axes, v, moving, every_face, centroids, areas, compartment, cell_faces, cell_start,
+                   cell_center, cell_radius, cell_compartment, sphere_centers, radii, modulus, thickness,
+                   nonlinear, dissipation):
     b, n_f = p.shape[0], areas.shape[0]
     force, moment = np.zeros((b, 3)), np.zeros((b, 3))
     depth, pressure = np.empty((b, n_f)), np.empty((b, n_f))
     for i in range(b):
         omega = axes[i].T @ v[i, 3:]
-        contact_wrench(R[i], p[i], v[i, :3], omega, moving, centroids, areas, compartment, sphere_centers,
-                       radii, modulus, thickness, nonlinear, dissipation, depth[i], pressure[i], force[i],
-                       moment[i])
+        contact_wrench(R[i], p[i], v[i, :3], omega, moving, every_face, centroids, areas, compartment,
+                       cell_faces, cell_start, cell_center, cell_radius, cell_compartment, sphere_centers, radii,
+                       modulus, thickness, nonlinear, dissipation, depth[i], pressure[i], force[i], moment[i])
     return force, moment, depth, pressure

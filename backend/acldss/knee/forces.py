@@ -75,16 +75,18 @@ class Workspace:
         self._scratch = path_scratch(model.paths)
         self._arrays = _kernel_arrays(model)
 
-    def evaluate(self, moving: bool, load: ExternalLoad | None, gravity: bool = True) -> np.ndarray:
+    def evaluate(self, moving: bool, load: ExternalLoad | None, gravity: bool = True,
+                 every_face: bool = False) -> np.ndarray:
         """Forces at the configurations in ``self.q`` (and rates ``self.v`` if ``moving``);
-        returns ``self.tau``, which the next call overwrites."""
+        returns ``self.tau``, which the next call overwrites.  Per-face contact depth and
+        pressure are filled only ``every_face`` (the solvers need the wrench alone)."""
         if load is None:
             point = direction = _NOWHERE
             self.magnitude[:] = 0.0
         else:
             point, direction = load.point, load.direction
             self.magnitude[:] = load.magnitude_n
-        _forces(self.q, self.v, moving, gravity, point, direction, self.magnitude, self.model.n_bundles,
+        _forces(self.q, self.v, moving, gravity, every_face, point, direction, self.magnitude, self.model.n_bundles,
                 *self._scratch, self.tau, self.lengths, self.tensions, self.depth, self.pressure,
                 self.contact_force, self.contact_moment, *self._arrays)
         return self.tau
@@ -100,19 +102,20 @@ def evaluate(model: KneeModel, q, v=None, load: ExternalLoad | None = None, grav
     ws.q[:] = q
     if v is not None:
         ws.v[:] = np.atleast_2d(v)
-    tau = ws.evaluate(v is not None, load, gravity)
+    tau = ws.evaluate(v is not None, load, gravity, every_face=True)
     strains = ws.lengths[:, : model.n_bundles] / model.bundles.zero_load_length - 1.0
     return Evaluation(q, tau, ws.lengths, strains, ws.tensions,
                       ContactState(ws.contact_force, ws.contact_moment, ws.depth, ws.pressure))
 
 
 @njit(cache=True)
-def _forces(q, v, moving, gravity, load_point, load_direction, load_magnitude, n_bundles, x, vel, unit, rates,
+def _forces(q, v, moving, gravity, every_face, load_point, load_direction, load_magnitude, n_bundles, x, vel, unit, rates,
             tau, lengths, tensions, depth, pressure, contact_force, contact_moment,
             femur_points, tibia_points, pat_center, pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner,
             zero_load_length, stiffness, ligament_damping, fmax, opt, slack, pennation, activation,
-            centroids, areas, compartment, sphere_centers, radii, modulus, thickness, nonlinear, dissipation,
-            mass, com, gravity_vector, coordinate_damping):
+            centroids, areas, compartment, cell_faces, cell_start, cell_center, cell_radius, cell_compartment,
+            sphere_centers, radii, modulus, thickness, nonlinear, dissipation, mass, com, gravity_vector,
+            coordinate_damping):
     R, axes = np.empty((3, 3)), np.empty((3, 3))
     n_femur, n_tibia = femur_points.shape[0], tibia_points.shape[0]
     for i in range(q.shape[0]):
@@ -136,9 +139,9 @@ def _forces(q, v, moving, gravity, load_point, load_direction, load_magnitude, n
         force, moment = np.zeros(3), np.zeros(3)
         patella_flexion = path_wrench(p, n_femur, n_tibia, seg_start, seg_end, owner, x, unit, tensions[i], dpos,
                                       force, moment)
-        contact_wrench(R, p, lin, omega, moving, centroids, areas, compartment, sphere_centers, radii, modulus,
-                       thickness, nonlinear, dissipation, depth[i], pressure[i], contact_force[i],
-                       contact_moment[i])
+        contact_wrench(R, p, lin, omega, moving, every_face, centroids, areas, compartment, cell_faces, cell_start,
+                       cell_center, cell_radius, cell_compartment, sphere_centers, radii, modulus, thickness,
+                       nonlinear, dissipation, depth[i], pressure[i], contact_force[i], contact_moment[i])
         force += contact_force[i]
         moment += contact_moment[i]
         if gravity:

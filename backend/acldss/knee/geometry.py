@@ -18,15 +18,19 @@ MM = 1e-3
 
 
 def _disk_grid(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Unit-disk vertices (N,2) and triangles of an n x n grid squeezed onto the disk."""
+    """Unit-disk vertices (N,2) and triangles of an n x n grid squeezed onto the disk (n even)."""
     s = np.linspace(-1.0, 1.0, n + 1)
     u, w = np.meshgrid(s, s, indexing="ij")
     x = u * np.sqrt(1.0 - 0.5 * w * w)
     y = w * np.sqrt(1.0 - 0.5 * u * u)
     idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
-    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
-    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
-    return np.stack([x.ravel(), y.ravel()], axis=1), faces
+    a, b, c, d = (corner.ravel() for corner in (idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]))
+    # diagonals alternate cell by cell, so the mesh is its own mirror image in both axes:
+    # a left knee's (mirrored) plateau is then exactly the right knee's, face for face
+    cells = np.add.outer(np.arange(n), np.arange(n)).ravel() % 2 == 0
+    first = np.where(cells[:, None], np.stack([a, b, c], -1), np.stack([a, b, d], -1))
+    second = np.where(cells[:, None], np.stack([a, c, d], -1), np.stack([b, c, d], -1))
+    return np.stack([x.ravel(), y.ravel()], axis=1), np.concatenate([first, second])
 
 
 def plateau_mesh(c: Compartment) -> trimesh.Trimesh:

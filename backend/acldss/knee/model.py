@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -65,6 +65,10 @@ class KneeModel:
     @property
     def n_bundles(self) -> int:
         return len(self.bundles.names)
+
+    @property
+    def reference_strain(self) -> np.ndarray:
+        return np.array([b.reference_strain for b in self.spec.ligaments])
 
     @cached_property
     def content_hash(self) -> str:
@@ -202,3 +206,18 @@ def with_bundle_changes(model: KneeModel, name: str, **changes) -> KneeModel:
         raise KeyError(f"no bundle named {name!r}")
     updated = Bundle.model_validate({**current[name].model_dump(), **changes})
     return with_bundles(model, updated)
+
+
+def with_bundle_parameters(model: KneeModel, names, stiffness_n, reference_strain) -> KneeModel:
+    """The model with the named bundles' stiffness and reference strain set: the fast
+    variant for a fit's inner loop (no recompilation; the spec is kept consistent)."""
+    index = [model.bundles.names.index(n) for n in names]
+    k, strain = model.bundles.stiffness.copy(), model.reference_strain.copy()
+    k[index], strain[index] = stiffness_n, reference_strain
+    changed = dict(zip(names, zip(stiffness_n, reference_strain, strict=True), strict=True))
+    ligaments = [b.model_copy(update={"stiffness_n": float(changed[b.name][0]),
+                                      "reference_strain": float(changed[b.name][1])}) if b.name in changed else b
+                 for b in model.spec.ligaments]
+    bundles = replace(model.bundles, stiffness=k,
+                      zero_load_length=lig.zero_load_length(model.bundles.reference_length, strain))
+    return replace(model, spec=model.spec.model_copy(update={"ligaments": ligaments}), bundles=bundles)

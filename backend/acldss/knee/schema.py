@@ -132,7 +132,7 @@ class Compartment(Strict):
         description="radius of the plateau's spherical dish: >0 concave, <0 convex, 0 flat"
     )
     posterior_slope_deg: Annotated[float, Field(ge=-5, le=20)]
-    mesh_divisions: Annotated[int, Field(ge=4, le=80)] = 20
+    mesh_divisions: Annotated[int, Field(ge=4, le=80, multiple_of=2)] = 20  # even: a mirror-symmetric mesh
     source: str = ""
 
     @model_validator(mode="after")
@@ -199,6 +199,18 @@ class Gravity(Strict):
     vector_m_per_s2: Vec3 = Field(description="gravity in the femur frame")
 
 
+class Provenance(Strict):
+    """Where a calibrated model came from: enough to reproduce it."""
+
+    acldss_version: str
+    created: str = Field(description="ISO 8601 date and time (UTC)")
+    generic_model_hash: str
+    inputs_hash: str = Field(description="SHA-256 of the calibration inputs (patient, MRI, Lachman tests)")
+    solver: str
+    objective_mm2: float = Field(description="eq. 3.7 at the optimum")
+    rms_mm: float
+
+
 class KneeSpec(Strict):
     schema_version: Literal[1]
     name: str
@@ -212,6 +224,7 @@ class KneeSpec(Strict):
     muscles: list[Muscle]
     landmarks: Landmarks
     gravity: Gravity
+    provenance: Provenance | None = None
 
     @model_validator(mode="after")
     def _unique_names(self):

@@ -64,17 +64,42 @@ def _result(model, flexion_deg, solver, q0, levels, started, extra=None) -> dict
     return out
 
 
+def lachman_poses(model: KneeModel, flexion_deg: float, forces: list[float],
+                  guess: tuple[np.ndarray, list[np.ndarray]] | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The unloaded pose and the pose at each load level.  ``guess``, the poses of a nearby
+    knee (a calibration's previous parameters), starts each solve near its answer; where
+    a guessed start fails, the level is reached by load continuation as without one."""
+    load_at = partial(lachman_load, model)
+    q0 = None
+    if guess is not None:
+        try:
+            q0 = equilibrium.solve(model, guess[0])
+        except ConvergenceError:
+            q0 = None
+    if q0 is None:
+        q0 = equilibrium.unloaded_pose(model, np.radians(flexion_deg))
+    poses, q, previous = [], q0, 0.0
+    for k, force in enumerate(forces):
+        if force:
+            start = guess[1][k] if guess is not None else q
+            try:
+                q = equilibrium.solve(model, start, load_at(force)) if guess is not None else None
+            except ConvergenceError:
+                q = None
+            if q is None:
+                q = equilibrium.follow_load(model, poses[-1] if poses else q0, load_at, previous, force)
+        else:
+            q = q0
+        poses.append(q)
+        previous = force
+    return q0, poses
+
+
 def lachman_static(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N) -> dict:
     started = time.perf_counter()
     forces = _check_forces(forces_n)
-    q0 = equilibrium.unloaded_pose(model, np.radians(flexion_deg))
-    levels, q, previous = [], q0, 0.0
-    for force in forces:
-        if force:
-            q = equilibrium.follow_load(model, q, partial(lachman_load, model), previous, force)
-        levels.append((force, q))
-        previous = force
-    return _result(model, flexion_deg, "static", q0, levels, started)
+    q0, poses = lachman_poses(model, flexion_deg, forces)
+    return _result(model, flexion_deg, "static", q0, list(zip(forces, poses, strict=True)), started)
 
 
 def lachman_dynamic(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N,

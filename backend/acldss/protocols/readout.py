@@ -19,9 +19,17 @@ CLINICAL_NAMES = {
 }
 
 
-def coordinates_clinical(q: np.ndarray) -> dict[str, float]:
-    return {CLINICAL_NAMES[name]: float(q[i] * 1e3 if i < 3 else np.degrees(q[i]))
-            for i, name in enumerate(COORDINATES)}
+# A left knee is stored as the mirror image (z -> -z) of a right one: these coordinates
+# turn sign under the mirror, and are reported with their clinical sense.
+MIRRORED = ("lateral", "adduction", "internal_rotation")
+
+
+def coordinates_clinical(q: np.ndarray, side: str = "right") -> dict[str, float]:
+    out = {}
+    for i, name in enumerate(COORDINATES):
+        value = q[i] * 1e3 if i < 3 else np.degrees(q[i])
+        out[CLINICAL_NAMES[name]] = float(-value if side == "left" and name in MIRRORED else value)
+    return out
 
 
 def knee_state(model: KneeModel, q: np.ndarray, load: ExternalLoad | None = None) -> dict:
@@ -32,7 +40,7 @@ def knee_state(model: KneeModel, q: np.ndarray, load: ExternalLoad | None = None
     total = float(pa.sum())
     cop = (pa @ model.contact.centroids / total * 1e3).tolist() if total > 0 else None
     return {
-        "coordinates": coordinates_clinical(q),
+        "coordinates": coordinates_clinical(q, model.spec.side),
         "ligaments": {
             name: {"strain": float(ev.strains[0, i]), "force_n": float(ev.tensions[0, i]),
                    "length_mm": float(ev.lengths[0, i] * 1e3)}

@@ -1,0 +1,312 @@
+"""Fitting bundle parameters to a Lachman curve (dissertation eq. 3.7), from several starts.
+
+Each parameter is searched in the unit interval: stiffness log-uniformly over 0.5-2 x its
+value in the personalised knee (Table 3.2, scaled), reference strain linearly over
+-0.25...0.10.  nlopt's BOBYQA minimises eq. 3.7, the sum of squared differences between
+the simulated (quasi-static) and measured anterior translations, from the starting knee
+and from scrambled-Sobol points, each start in its own process.  A simulation that does
+not converge scores a penalty and the search moves away from it.
+
+Prior: a Lachman curve at one flexion angle cannot tell the bundles apart (many
+parameter sets fit within the measurement noise, with different ligaments doing the
+work), so eq. 3.7 alone has no unique minimum.  The objective adds a weak prior that
+each search coordinate lies near the personalised knee's (Table 3.2) value, with a
+standard deviation of 0.25 of its range, weighed against an assumed measurement noise of
+0.3 mm (the order of an arthrometer's repeatability):
+
+    J(u) = sum_i (delta_m,i - delta_e,i)^2 + (0.3 mm / 0.25)^2 sum_j (u_j - u_j,prior)^2
+
+Where the data are silent a parameter stays at its prior; where they speak, they win.
+eq. 3.7's value is reported on its own.
+
+Identifiability: from the curvature of J at the optimum (the Laplace approximation of
+the posterior, with the curve's Jacobian by finite differences), each parameter's
+standard deviation; a parameter is flagged unidentifiable unless two standard deviations
+fit within 15 % of its value (stiffness) or 15 % of the strain range, and unless the
+near-optimal starts (within 10 % of the best objective) agree on it as closely.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+
+import nlopt
+import numpy as np
+from scipy.stats import qmc
+
+from ..knee.equilibrium import ConvergenceError
+from ..knee.model import KneeModel, with_bundle_parameters
+from ..protocols.lachman import anterior_translation_mm, lachman_poses
+
+STRAIN_RANGE = (-0.25, 0.10)
+STIFFNESS_FACTORS = (0.5, 2.0)
+PENALTY_MM = 40.0  # a non-converged level counts as missing the reading by the whole scale
+NEAR_OPTIMAL = 1.10
+NOISE_MM = 0.3
+PRIOR_SD = 0.25  # of each unit search range
+PRIOR_WEIGHT = (NOISE_MM / PRIOR_SD) ** 2  # mm^2 per unit^2
+FD_STEP_U = 1e-3
+# 15 % of a stiffness, or of the strain range, in unit search coordinates
+TOLERANCE_K = np.log(1.15) / np.log(STIFFNESS_FACTORS[1] / STIFFNESS_FACTORS[0])
+TOLERANCE_STRAIN = 0.15
+
+
+class CalibrationCancelled(RuntimeError):
+    """The fit was cancelled between model evaluations."""
+
+
+@dataclass(frozen=True)
+class FitProblem:
+    """What one fit needs; picklable, so each start's process gets its own copy."""
+
+    model: KneeModel  # the knee whose bundles are fitted (for the injured knee: no ACL)
+    bundles: tuple[str, ...]
+    flexion_deg: float
+    forces_n: tuple[float, ...]
+    measured_mm: tuple[float, ...]
+    max_evaluations: int = 400
+    time_limit_s: float = 60.0
+
+    @property
+    def n_parameters(self) -> int:
+        return 2 * len(self.bundles)
+
+    def centre(self) -> tuple[np.ndarray, np.ndarray]:
+        i = [self.model.bundles.names.index(n) for n in self.bundles]
+        return self.model.bundles.stiffness[i], self.model.reference_strain[i]
+
+    def parameters(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Stiffness (N) and reference strain of unit-interval search coordinates."""
+        n = len(self.bundles)
+        k0, _ = self.centre()
+        low, high = STIFFNESS_FACTORS
+        k = k0 * low * (high / low) ** u[:n]
+        strain = STRAIN_RANGE[0] + (STRAIN_RANGE[1] - STRAIN_RANGE[0]) * u[n:]
+        return k, strain
+
+    def coordinates(self, k: np.ndarray, strain: np.ndarray) -> np.ndarray:
+        k0, _ = self.centre()
+        low, high = STIFFNESS_FACTORS
+        uk = np.log(k / (k0 * low)) / np.log(high / low)
+        us = (strain - STRAIN_RANGE[0]) / (STRAIN_RANGE[1] - STRAIN_RANGE[0])
+        return np.clip(np.concatenate([uk, us]), 0.0, 1.0)
+
+    def knee(self, u: np.ndarray) -> KneeModel:
+        return with_bundle_parameters(self.model, self.bundles, *self.parameters(u))
+
+    @property
+    def prior(self) -> np.ndarray:
+        return self.coordinates(*self.centre())
+
+    def tolerances(self) -> np.ndarray:
+        n = len(self.bundles)
+        return np.concatenate([np.full(n, TOLERANCE_K), np.full(n, TOLERANCE_STRAIN)])
+
+
+class CurveSimulator:
+    """Simulated translations at the measured forces, each solve started from the last
+    knee's poses (consecutive parameter sets of a search lie close together)."""
+
+    def __init__(self, problem: FitProblem):
+        self.problem = problem
+        self.guess = None
+        self.evaluations = 0
+        self.failures = 0
+
+    def __call__(self, u: np.ndarray) -> np.ndarray | None:
+        p = self.problem
+        self.evaluations += 1
+        knee = p.knee(u)
+        try:
+            q0, poses = lachman_poses(knee, p.flexion_deg, list(p.forces_n), self.guess)
+        except ConvergenceError:
+            self.failures += 1
+            return None
+        self.guess = (q0, poses)
+        return np.array([anterior_translation_mm(knee, q0, q) for q in poses])
+
+    def residual(self, u: np.ndarray) -> np.ndarray:
+        curve = self(u)
+        measured = np.array(self.problem.measured_mm)
+        return np.full(len(measured), PENALTY_MM) if curve is None else curve - measured
+
+
+@dataclass
+class StartResult:
+    u0: np.ndarray
+    u: np.ndarray
+    objective: float  # with the prior term
+    evaluations: int
+    failures: int
+    stop: str
+
+
+# State of a worker process: its cancel flag and shared evaluation counter.
+_worker: dict = {}
+
+
+def _init_worker(cancel, counter):
+    _worker["cancel"], _worker["counter"] = cancel, counter
+
+
+def run_start(problem: FitProblem, u0: np.ndarray) -> StartResult:
+    """One BOBYQA search from ``u0`` (in a worker process, or here)."""
+    simulator = CurveSimulator(problem)
+    cancel, counter = _worker.get("cancel"), _worker.get("counter")
+    best = {"f": np.inf, "u": np.array(u0, dtype=float)}
+
+    prior = problem.prior
+
+    def objective(u, grad):
+        if cancel is not None and cancel.is_set():
+            raise nlopt.ForcedStop
+        f = float(np.sum(simulator.residual(u) ** 2) + PRIOR_WEIGHT * np.sum((u - prior) ** 2))
+        if counter is not None:
+            with counter.get_lock():
+                counter.value += 1
+        if f < best["f"]:
+            best["f"], best["u"] = f, np.array(u)
+        return f
+
+    opt = nlopt.opt(nlopt.LN_BOBYQA, problem.n_parameters)
+    opt.set_lower_bounds(np.zeros(problem.n_parameters))
+    opt.set_upper_bounds(np.ones(problem.n_parameters))
+    opt.set_min_objective(objective)
+    opt.set_initial_step(0.1)
+    opt.set_ftol_abs(1e-4)  # mm^2: a hundredth of a (0.1 mm)^2 misfit
+    opt.set_xtol_rel(1e-4)
+    opt.set_maxeval(problem.max_evaluations)
+    opt.set_maxtime(problem.time_limit_s)
+    try:
+        opt.optimize(np.array(u0, dtype=float))
+        stop = {nlopt.MAXEVAL_REACHED: "evaluation limit", nlopt.MAXTIME_REACHED: "time limit"}.get(
+            opt.last_optimize_result(), "converged")
+    except nlopt.ForcedStop:
+        stop = "cancelled"
+    except nlopt.RoundoffLimited:
+        stop = "roundoff limited"
+    return StartResult(np.array(u0), best["u"], best["f"], simulator.evaluations, simulator.failures, stop)
+
+
+def start_points(problem: FitProblem, starts: int, seed: int) -> np.ndarray:
+    """The starting knee first, then scrambled Sobol points of the unit cube."""
+    first = problem.coordinates(*problem.centre())
+    if starts <= 1:
+        return first[None]
+    power = int(np.ceil(np.log2(starts - 1)))  # Sobol points come balanced in powers of two
+    sobol = qmc.Sobol(problem.n_parameters, scramble=True, seed=seed).random_base2(power)[: starts - 1]
+    return np.vstack([first, sobol])
+
+
+@dataclass
+class FitResult:
+    problem: FitProblem
+    starts: list[StartResult]
+    elapsed_s: float
+    best: StartResult = field(init=False)
+    fitted_mm: np.ndarray = field(init=False)
+
+    def __post_init__(self):
+        finished = [s for s in self.starts if np.isfinite(s.objective)]
+        if not finished:
+            raise ConvergenceError("calibration: no start produced a converged simulation")
+        self.best = min(finished, key=lambda s: s.objective)
+        curve = CurveSimulator(self.problem)(self.best.u)
+        if curve is None:
+            raise ConvergenceError("calibration: the best parameters do not give a converged simulation")
+        self.fitted_mm = curve
+
+    @property
+    def rms_mm(self) -> float:
+        return float(np.sqrt(np.mean((self.fitted_mm - np.array(self.problem.measured_mm)) ** 2)))
+
+    @property
+    def near_optimal(self) -> list[StartResult]:
+        return [s for s in self.starts if s.objective <= NEAR_OPTIMAL * self.best.objective + 1e-12]
+
+    @property
+    def evaluations(self) -> int:
+        return sum(s.evaluations for s in self.starts)
+
+    @property
+    def eq_3_7_mm2(self) -> float:
+        """Eq. 3.7 at the optimum: the squared misfit alone, without the prior."""
+        return float(np.sum((self.fitted_mm - np.array(self.problem.measured_mm)) ** 2))
+
+    def spreads(self) -> np.ndarray:
+        """Per search coordinate: the range covered by the near-optimal starts (0-1)."""
+        us = np.array([s.u for s in self.near_optimal])
+        return us.max(axis=0) - us.min(axis=0)
+
+    def standard_deviations(self) -> np.ndarray:
+        """Per search coordinate: the Laplace posterior's standard deviation (0-1 units)."""
+        p, u = self.problem, self.best.u
+        simulator = CurveSimulator(p)
+        simulator(u)
+        jacobian = np.empty((len(p.measured_mm), p.n_parameters))
+        for j in range(p.n_parameters):
+            step = FD_STEP_U if u[j] + FD_STEP_U <= 1.0 else -FD_STEP_U
+            shifted = u.copy()
+            shifted[j] += step
+            curve = simulator(shifted)
+            jacobian[:, j] = 0.0 if curve is None else (curve - self.fitted_mm) / step
+        hessian = jacobian.T @ jacobian / NOISE_MM ** 2 + np.eye(p.n_parameters) / PRIOR_SD ** 2
+        return np.sqrt(np.diag(np.linalg.inv(hessian)))
+
+    def unidentifiable(self) -> list[str]:
+        p = self.problem
+        names = [f"{b}.stiffness_n" for b in p.bundles] + [f"{b}.reference_strain" for b in p.bundles]
+        tolerance = p.tolerances()
+        flagged = (2.0 * self.standard_deviations() > tolerance) | (self.spreads() > tolerance)
+        return [name for name, bad in zip(names, flagged, strict=True) if bad]
+
+    def parameters(self) -> dict[str, dict[str, float]]:
+        k, strain = self.problem.parameters(self.best.u)
+        return {b: {"stiffness_n": float(k[i]), "reference_strain": float(strain[i])}
+                for i, b in enumerate(self.problem.bundles)}
+
+    def fitted_knee(self) -> KneeModel:
+        return self.problem.knee(self.best.u)
+
+
+def process_context():
+    """Processes for the starts: forked where this process runs a single thread (the CLI,
+    a job worker), so that they start with the compiled kernels in memory (about 2 s
+    less than a fresh interpreter); from a fork server otherwise, since forking a
+    threaded process can deadlock."""
+    single = threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("fork" if single else "forkserver")
+
+
+def fit(problem: FitProblem, starts: int = 8, seed: int = 0, workers: int | None = None, progress=None,
+        cancel=None) -> FitResult:
+    """Run the starts over ``workers`` processes (default: one per core, at most one per
+    start).  ``progress(fraction, message)`` is called about five times a second;
+    ``cancel()``, asked as often, stops every start at its next model evaluation when it
+    returns true, and the fit raises CalibrationCancelled."""
+    started = time.perf_counter()
+    points = start_points(problem, starts, seed)
+    context = process_context()
+    stop, counter = context.Event(), context.Value("q", 0)
+    workers = max(1, min(workers or multiprocessing.cpu_count(), len(points)))
+    budget = len(points) * problem.max_evaluations
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
+                             initargs=(stop, counter)) as pool:
+        futures = [pool.submit(run_start, problem, u0) for u0 in points]
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=0.2)
+            if cancel is not None and cancel():
+                stop.set()
+            if progress is not None:
+                finished = len(futures) - len(pending)
+                progress(min(counter.value / budget, 0.99), f"{finished} of {len(futures)} starts done, "
+                                                            f"{counter.value} knee simulations")
+        results = [f.result() for f in futures]
+    if stop.is_set():
+        raise CalibrationCancelled("calibration cancelled")
+    return FitResult(problem, results, time.perf_counter() - started)

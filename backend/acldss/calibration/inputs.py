@@ -1,0 +1,147 @@
+"""What a surgeon brings to a calibration: the patient, MRI ligament lengths and Lachman
+tests.  These pydantic schemas are the API's too; every rejection names its field."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from datetime import date as Date
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from ..knee.schema import ModelFileError
+
+CSV_COLUMNS = ("force_n", "anterior_translation_mm")
+
+# Table 3.1 (dissertation, 30 patients, MRI) gives these ranges in cm: ACL 2.3-4.1, PCL
+# 3.2-3.8, MCL 6-12.7, LCL 5-6.  Inputs are accepted from half the minimum to twice the
+# maximum: wide enough for any patient, narrow enough to catch centimetres typed as mm.
+MRI_LIMITS_MM = {"acl_length_mm": (11.5, 82.0), "pcl_length_mm": (16.0, 76.0),
+                 "mcl_length_mm": (30.0, 254.0), "lcl_length_mm": (25.0, 120.0)}
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Patient(Strict):
+    height_m: Annotated[float, Field(gt=1.0, lt=2.5, description="standing height")]
+    mass_kg: Annotated[float, Field(gt=20.0, lt=300.0)]
+    sex: Literal["female", "male", "other"] | None = None  # recorded, not used by the model
+    birth_year: Annotated[int, Field(ge=1900, le=2100)] | None = None
+    side: Literal["left", "right"] = Field(description="the injured knee")
+
+
+class MriLengths(Strict):
+    acl_length_mm: float | None = None
+    pcl_length_mm: float | None = None
+    mcl_length_mm: float | None = None
+    lcl_length_mm: float | None = None
+
+    @model_validator(mode="after")
+    def _plausible(self):
+        for name, (low, high) in MRI_LIMITS_MM.items():
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and low <= value <= high):
+                raise ValueError(f"{name}: {value} mm lies outside {low:g}-{high:g} mm (Table 3.1 widened "
+                                 "twofold); is it in mm?")
+        return self
+
+
+class LachmanPoint(Strict):
+    force_n: Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+    anterior_translation_mm: Annotated[float, Field(ge=0.0, le=40.0, allow_inf_nan=False)]
+
+
+class LachmanTest(Strict):
+    device: Literal["KT-1000", "KT-2000", "Rolimeter", "other", "unspecified"] = "unspecified"
+    flexion_deg: Annotated[float, Field(ge=0.0, le=120.0, allow_inf_nan=False)] = 25.0
+    knee: Literal["injured", "contralateral"] = "injured"
+    date: Date | None = None
+    points: list[LachmanPoint] = Field(min_length=3)
+
+    @field_validator("points")
+    @classmethod
+    def _forces_increase(cls, points):
+        forces = [p.force_n for p in points]
+        for i, (a, b) in enumerate(zip(forces, forces[1:], strict=False), start=1):
+            if b <= a:
+                raise ValueError(f"forces must increase: point {i} has {b:g} N after {a:g} N")
+        return points
+
+
+def _problems(err: ValidationError) -> list[str]:
+    return [f"{'.'.join(str(p) for p in e['loc']) or '(file)'}: {e['msg']}" for e in err.errors()]
+
+
+def _validated(schema, data, origin: str):
+    try:
+        return schema.model_validate(data)
+    except ValidationError as err:
+        raise ModelFileError(origin, _problems(err)) from None
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ModelFileError(str(path), ["file not found"]) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ModelFileError(str(path), [f"not JSON ({err})"]) from None
+
+
+def _lachman_csv(path: Path) -> list[dict]:
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise ModelFileError(str(path), ["not a text file (CSV or JSON expected)"]) from None
+    reader = csv.DictReader(io.StringIO(text))
+    header = tuple(h.strip() for h in reader.fieldnames or ())
+    unknown = [h for h in header if h not in CSV_COLUMNS]
+    missing = [c for c in CSV_COLUMNS if c not in header]
+    if unknown or missing:
+        what = [f"unknown column {h!r}" for h in unknown] + [f"missing column {c!r}" for c in missing]
+        raise ModelFileError(str(path), [f"header: {w} (expected {','.join(CSV_COLUMNS)})" for w in what])
+    points = []
+    for row_number, row in enumerate(reader, start=2):
+        point = {}
+        for key, value in row.items():
+            try:
+                point[key.strip()] = float(value)
+            except (TypeError, ValueError):
+                raise ModelFileError(str(path), [f"line {row_number}: {key.strip()}: {value!r} is not a "
+                                                 "number"]) from None
+        points.append(point)
+    return points
+
+
+def read_lachman(path: str | Path, knee: str = "injured") -> LachmanTest:
+    """A Lachman test from a CSV file (header ``force_n,anterior_translation_mm``; the
+    test is then taken at 25 deg on an unspecified device) or a JSON file in the schema."""
+    path = Path(path)
+    if not path.exists():
+        raise ModelFileError(str(path), ["file not found"])
+    if path.suffix.lower() == ".json":
+        data = _read_json(path)
+        if isinstance(data, dict):
+            data.setdefault("knee", knee)
+    elif path.suffix.lower() == ".csv":
+        data = {"knee": knee, "points": _lachman_csv(path)}
+    else:
+        raise ModelFileError(str(path), [f"file type {path.suffix or '(none)'!r}: give a .csv or .json file"])
+    test = _validated(LachmanTest, data, str(path))
+    if test.knee != knee:
+        raise ModelFileError(str(path), [f"knee: the file says {test.knee!r} where {knee!r} is expected"])
+    return test
+
+
+def read_patient(path: str | Path) -> Patient:
+    return _validated(Patient, _read_json(Path(path)), str(path))
+
+
+def read_mri(path: str | Path) -> MriLengths:
+    return _validated(MriLengths, _read_json(Path(path)), str(path))

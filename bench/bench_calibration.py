@@ -1,0 +1,60 @@
+"""A full calibration, as a surgeon's request runs it: 8 starts, 6 load levels, both cores.
+
+    python bench/bench_calibration.py [--starts 8] [--workers 2]
+
+The patient is synthetic: the generic ACL-deficient knee with its bundles perturbed
+(fixed seed) and 0.3 mm of noise on its Lachman curve.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from acldss.calibration import calibrate
+from acldss.calibration.inputs import LachmanTest, Patient
+from acldss.knee.model import acl_deficient, load_model, with_bundle_parameters
+from acldss.protocols.lachman import lachman
+
+FORCES = (0.0, 30.0, 67.0, 89.0, 100.0, 134.0)
+
+
+def patient_curve(knee, seed=4):
+    deficient = acl_deficient(knee)
+    rng = np.random.default_rng(seed)
+    names = deficient.bundles.names
+    truth = with_bundle_parameters(deficient, names, deficient.bundles.stiffness * rng.uniform(0.7, 1.4, len(names)),
+                                   deficient.reference_strain + rng.uniform(-0.03, 0.03, len(names)))
+    curve = [p["anterior_translation_mm"] for p in lachman(truth, 25.0, list(FORCES))["points"]]
+    return [0.0 if f == 0 else max(0.0, c + rng.normal(0.0, 0.3)) for f, c in zip(FORCES, curve, strict=True)]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--starts", type=int, default=8)
+    parser.add_argument("--workers", type=int, default=None)
+    args = parser.parse_args()
+    knee = load_model()
+    test = LachmanTest(points=[{"force_n": f, "anterior_translation_mm": x}
+                               for f, x in zip(FORCES, patient_curve(knee), strict=True)])
+    patient = Patient(height_m=1.78, mass_kg=78.3, side="right")
+    started = time.perf_counter()
+    result = calibrate(knee.spec, patient, test, starts=args.starts, workers=args.workers)
+    wall = time.perf_counter() - started
+    s = result.summary()
+    per_start = [f"{r.evaluations} ({r.stop})" for r in result.fit.starts]
+    print(f"full calibration, {s['starts']} starts, {len(FORCES)} load levels: {wall:.1f} s wall "
+          f"(target <= 20 s, aim <= 5 s)")
+    print(f"  fit (all starts, in parallel processes)  {s['elapsed_s']:.1f} s")
+    print(f"  model evaluations                        {s['evaluations']} (per start: {', '.join(per_start)})")
+    print(f"  per evaluation, one core                 {s['elapsed_s'] / s['evaluations'] * 1e3 * 2:.1f} ms "
+          "(six-level quasi-static Lachman, warm-started)")
+    print(f"  fit RMS {s['rms_mm']:.3f} mm; near-optimal starts {s['near_optimal']}; "
+          f"unidentifiable {len(s['unidentifiable'])} of {2 * len(s['parameters'])}")
+    print(f"  dynamic check at the optimum: max difference {s['dynamic_check']['max_difference_mm']:.3f} mm")
+
+
+if __name__ == "__main__":
+    main()
