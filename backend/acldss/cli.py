@@ -140,6 +140,49 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def cmd_plan(args) -> int:
+    from pathlib import Path
+
+    from .knee.model import load_model
+    from .planning import knees_for, plan
+    from .planning.cache import ResultCache
+    from .planning.candidates import PlanOptions
+    from .planning.table import strain_error_tables
+
+    model = load_model(args.model)
+    twin_path = Path(args.model).with_name(f"{Path(args.model).stem}-intact-twin.toml") if args.model else None
+    twin = load_model(twin_path) if twin_path is not None and twin_path.exists() else None
+    injured, intact = knees_for(model, twin)
+    options = PlanOptions()
+    if args.candidates:
+        from .calibration.inputs import _read_json, _validated
+
+        options = _validated(PlanOptions, _read_json(Path(args.candidates)), args.candidates)
+    result = plan(injured, intact, options, progress=_progress_bar, cache=None if args.no_cache else ResultCache())
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    if args.table:
+        print(strain_error_tables(result))
+        return 0
+    ref = result["reference"]["lachman"]
+    print(f"{len(result['candidates'])} candidates in {result['elapsed_s']:.1f} s; intact knee: "
+          f"{ref['att_89_mm']:.2f} mm at 89 N, {ref['att_134_mm']:.2f} mm at 134 N")
+    print(f"{'rank':>4s} {'candidate':24s} {'strain err':>10s} {'134 N diff':>10s} {'IKDC':>4s} {'gait peak':>9s} "
+          f"{'slack':>6s} pareto")
+    for e in result["candidates"][: args.top]:
+        gait = e["activities"]["gait"]
+        print(f"{e['rank']:4d} {e['id']:24s} {e['ranking_error']:10.3f} {e['lachman']['difference_from_intact_mm']:+10.2f}"
+              f" {e['lachman']['ikdc_grade']:>4s} {gait['peak_graft_strain'] * 100:8.1f}% "
+              f"{gait['slack_fraction'] * 100:5.0f}% {'yes' if e['pareto'] else ''}")
+    print(f"\n{result['candidates'][0]['why']}")
+    for failure in result["failed"]:
+        print(f"not simulated: {failure['id']}: {failure['error']}")
+    return 0
+
+
 def _print_table(points, key, key_label):
     names = list(points[0]["ligaments"])
     header = f"{key_label:>8s} {'ant mm':>7s} {'int deg':>8s} " + " ".join(f"{n:>13s}" for n in names)
@@ -202,6 +245,16 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--out", help="write the calibrated knee here, and its intact twin beside it")
     cal.add_argument("--json", action="store_true", help="print JSON instead of a table")
     cal.set_defaults(func=cmd_calibrate)
+
+    pl = sub.add_parser("plan", help="simulate candidate grafts and rank them against the intact knee")
+    pl.add_argument("--model", help="a calibrated knee (its intact twin beside it) or an intact knee "
+                                    "(default: the generic knee)")
+    pl.add_argument("--candidates", help="JSON of plan options (default: the dissertation's sweep)")
+    pl.add_argument("--table", action="store_true", help="print the Table 3.4 grids")
+    pl.add_argument("--json", action="store_true", help="print the whole result as JSON")
+    pl.add_argument("--top", type=int, default=10, help="candidates to list (default 10)")
+    pl.add_argument("--no-cache", action="store_true", help="recompute every candidate")
+    pl.set_defaults(func=cmd_plan)
 
     sim = sub.add_parser("simulate", help="run a protocol").add_subparsers(dest="protocol", required=True)
     lach = sim.add_parser("lachman", help="simulated Lachman test")

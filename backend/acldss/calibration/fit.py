@@ -29,7 +29,6 @@ near-optimal starts (within 10 % of the best objective) agree on it as closely.
 from __future__ import annotations
 
 import multiprocessing
-import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -40,6 +39,7 @@ from scipy.stats import qmc
 
 from ..knee.equilibrium import ConvergenceError
 from ..knee.model import KneeModel, with_bundle_parameters
+from ..parallel import Cancelled, process_context
 from ..protocols.lachman import anterior_translation_mm, lachman_poses
 
 STRAIN_RANGE = (-0.25, 0.10)
@@ -55,7 +55,7 @@ TOLERANCE_K = np.log(1.15) / np.log(STIFFNESS_FACTORS[1] / STIFFNESS_FACTORS[0])
 TOLERANCE_STRAIN = 0.15
 
 
-class CalibrationCancelled(RuntimeError):
+class CalibrationCancelled(Cancelled):
     """The fit was cancelled between model evaluations."""
 
 
@@ -271,15 +271,6 @@ class FitResult:
 
     def fitted_knee(self) -> KneeModel:
         return self.problem.knee(self.best.u)
-
-
-def process_context():
-    """Processes for the starts: forked where this process runs a single thread (the CLI,
-    a job worker), so that they start with the compiled kernels in memory (about 2 s
-    less than a fresh interpreter); from a fork server otherwise, since forking a
-    threaded process can deadlock."""
-    single = threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("fork" if single else "forkserver")
 
 
 def fit(problem: FitProblem, starts: int = 8, seed: int = 0, workers: int | None = None, progress=None,

@@ -13,11 +13,10 @@ from pathlib import Path
 import numba
 
 
-def _kernel_cache_dir() -> str:
-    sources = sorted(Path(__file__).parent.glob("*.py"))
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()[:16]
-    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "acldss", "numba")
-    return os.path.join(base, digest)
+ENGINE_DIGEST = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(Path(__file__).parent.glob("*.py")))
+                               ).hexdigest()[:16]
+"""A hash of the engine's sources: part of every cache key, so a changed engine never
+serves a stale result."""
 
-
-numba.config.CACHE_DIR = _kernel_cache_dir()
+_base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "acldss", "numba")
+numba.config.CACHE_DIR = os.path.join(_base, ENGINE_DIGEST)

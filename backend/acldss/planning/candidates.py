@@ -1,0 +1,109 @@
+"""Candidate reconstructions: the plan's options (a pydantic schema, the API's too) and the
+concrete candidates they expand to.  The defaults reproduce the dissertation's sweep
+(section 3.3.2): the native tibial footprint and the 8 vertices of a regular octagon of
+10 mm apothem around it, single and double bundle, 20/40/60/90 N at 30 deg.
+
+Offsets are in mm, positive anterior and lateral (and, for the femur, superior), the
+same convention in every output, on either knee side.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+# Graft stiffness, N/mm.  The first two as reference-data.md section 6 lists them
+# ("widely cited; verify before use"; e.g. Noyes et al. 1984 for the patellar tendon,
+# Hamner et al. 1999 for the quadrupled hamstring); the quadriceps tendon after Staubli
+# et al. 1999 (AJSM 27:27), as recalled, not from the shared data: verify before use.
+GRAFT_STIFFNESS_N_PER_MM = {"bptb": 620.0, "hamstring": 780.0, "quadriceps": 463.0, "native": 240.0}
+NATIVE_ACL_STIFFNESS_N_PER_MM = 240.0  # reference-data.md section 6 (Woo et al. 1991)
+OCTAGON_APOTHEM_MM = 10.0
+
+Offset2 = Annotated[list[float], Field(min_length=2, max_length=2)]
+Offset3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Pretension(Strict):
+    """The graft pulled to ``pretension_n`` and fixed with the knee at ``fixation_flexion_deg``."""
+
+    pretension_n: Annotated[float, Field(ge=0.0, le=400.0)]
+    fixation_flexion_deg: Annotated[float, Field(ge=0.0, le=90.0)] = 30.0
+
+
+class RestingLength(Strict):
+    """The graft's zero-load length as a change (%) from that of the native bundle it
+    replaces (Figure 3.4's resting-length variation); negative is tighter."""
+
+    resting_length_change_pct: Annotated[float, Field(ge=-15.0, le=15.0)]
+
+
+def octagon_offsets(apothem_mm: float = OCTAGON_APOTHEM_MM) -> list[list[float]]:
+    """The footprint centre, then the octagon's vertices from anterior, turning lateral."""
+    radius = apothem_mm / math.cos(math.pi / 8)
+    vertices = [[radius * math.cos(math.pi / 8 + k * math.pi / 4), radius * math.sin(math.pi / 8 + k * math.pi / 4)]
+                for k in range(8)]
+    return [[0.0, 0.0], *vertices]
+
+
+class PlanOptions(Strict):
+    bundles: list[Literal["single", "double"]] = Field(default_factory=lambda: ["single", "double"], min_length=1)
+    tibial_offsets_mm: list[Offset2] = Field(default_factory=octagon_offsets, min_length=1,
+                                             description="[anterior, lateral] from the native footprint")
+    femoral_offsets_mm: list[Offset3] = Field(default_factory=lambda: [[0.0, 0.0, 0.0]], min_length=1,
+                                              description="[anterior, superior, lateral], femoral frame")
+    tensions: list[Pretension | RestingLength] = Field(
+        default_factory=lambda: [Pretension(pretension_n=t) for t in (20.0, 40.0, 60.0, 90.0)], min_length=1)
+    grafts: list[Literal["bptb", "hamstring", "quadriceps", "native", "custom"]] = Field(
+        default_factory=lambda: ["bptb"], min_length=1)
+    custom_stiffness_n_per_mm: Annotated[float, Field(gt=0.0, le=5000.0)] | None = None
+    lachman_flexion_deg: Annotated[float, Field(ge=0.0, le=120.0)] = 25.0
+
+    @model_validator(mode="after")
+    def _custom_has_stiffness(self):
+        if "custom" in self.grafts and self.custom_stiffness_n_per_mm is None:
+            raise ValueError("custom_stiffness_n_per_mm: required for a custom graft")
+        return self
+
+    def candidates(self) -> list[Candidate]:
+        out = []
+        for bundles in self.bundles:
+            for t, tibial in enumerate(self.tibial_offsets_mm):
+                for f, femoral in enumerate(self.femoral_offsets_mm):
+                    for tension in self.tensions:
+                        for graft in self.grafts:
+                            stiffness = (self.custom_stiffness_n_per_mm if graft == "custom"
+                                         else GRAFT_STIFFNESS_N_PER_MM[graft])
+                            parts = ["sb" if bundles == "single" else "db", f"t{t}"]
+                            if len(self.femoral_offsets_mm) > 1:
+                                parts.append(f"f{f}")
+                            parts.append(f"p{tension.pretension_n:g}" if isinstance(tension, Pretension)
+                                         else f"r{tension.resting_length_change_pct:+g}")
+                            parts.append(graft)
+                            out.append(Candidate(id="-".join(parts), bundles=bundles, tibial_offset_mm=tibial,
+                                                 femoral_offset_mm=femoral, tension=tension, graft=graft,
+                                                 stiffness_n_per_mm=stiffness))
+        return out
+
+
+class Candidate(Strict):
+    id: str
+    bundles: Literal["single", "double"]
+    tibial_offset_mm: Offset2
+    femoral_offset_mm: Offset3
+    tension: Pretension | RestingLength
+    graft: Literal["bptb", "hamstring", "quadriceps", "custom", "native"]
+    stiffness_n_per_mm: Annotated[float, Field(gt=0.0)]
+
+    def key(self, *model_hashes: str) -> str:
+        """Cache key: the knees' content hashes and everything that defines the candidate."""
+        text = json.dumps([model_hashes, self.model_dump(mode="json", exclude={"id"})], sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()

@@ -1,0 +1,124 @@
+"""A candidate made physical: graft bundles added to the patient's ACL-deficient knee.
+
+The graft runs where the native ACL ran, moved by the candidate's offsets: a single
+bundle from the anteromedial (aACL) attachments, a double graft from both bundles'
+attachments, both moved alike.  Offsets are along the femur's and tibia's axes (x
+anterior, y superior, z lateral; z turns sign on a left knee, which is stored mirrored),
+so a tibial offset lies in the tibia's transverse plane.
+
+Stiffness: a graft of S N/mm stands to the native ACL (240 N/mm in the same literature)
+as S / 240, and so its stiffness per unit strain is that ratio times the patient's own
+native ACL bundles' (the intact twin's: calibrated or Table 3.2): a double graft's
+bundles take the ratio times their native bundle's k, a single bundle the whole ACL's.
+Measured in the same units as the knee's own ligaments, a graft's excess stiffness over
+the native ACL is the literature's, whatever the model's absolute ligament stiffness.
+Tension: a pretension T at fixation flexion sets each bundle's zero-load length so that,
+in the knee's equilibrium at that flexion with no other load, the bundles carry T (a
+double graft T/2 each).  A resting-length change sets it from the zero-load length of
+the native bundle it replaces (for a single bundle, the aACL's), as Figure 3.4 varies it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ..knee import equilibrium
+from ..knee.forces import evaluate
+from ..knee.model import KneeModel, with_bundles
+from ..knee.schema import Bundle
+from .candidates import NATIVE_ACL_STIFFNESS_N_PER_MM, Candidate, Pretension
+
+GRAFT_NAMES = {"single": ("graft_AM",), "double": ("graft_AM", "graft_PL")}
+NATIVE = {"graft_AM": "aACL", "graft_PL": "pACL"}
+GRAFT_DAMPING_N_S = 0.003  # as the native bundles (OpenSim's default)
+GAUSS_SEIDEL_SWEEPS = 2
+NEWTON_STEPS = 8
+FD_STRAIN = 1e-5
+TENSION_TOLERANCE_N = 0.05
+
+
+def _shifted(point, offset, lateral_sign):
+    return [point[0] + offset[0], point[1] + offset[1], point[2] + lateral_sign * offset[2]]
+
+
+def graft_bundles(intact: KneeModel, candidate: Candidate) -> list[Bundle]:
+    """The graft's bundles with their paths and stiffness, zero-load length not yet set
+    (reference strain 0 at full extension)."""
+    lateral = 1.0 if intact.spec.side == "right" else -1.0
+    native = {b.name: b for b in intact.spec.ligaments}
+    tibial = [candidate.tibial_offset_mm[0], 0.0, candidate.tibial_offset_mm[1]]
+    names = GRAFT_NAMES[candidate.bundles]
+    ratio = candidate.stiffness_n_per_mm / NATIVE_ACL_STIFFNESS_N_PER_MM
+    whole_acl = native["aACL"].stiffness_n + native["pACL"].stiffness_n
+    bundles = []
+    for name in names:
+        source = native[NATIVE[name]]
+        k = ratio * (whole_acl if len(names) == 1 else source.stiffness_n)
+        bundles.append(Bundle(name=name, femur_mm=_shifted(source.femur_mm, candidate.femoral_offset_mm, lateral),
+                              tibia_mm=_shifted(source.tibia_mm, tibial, lateral), stiffness_n=k,
+                              reference_strain=0.0, damping_n_s=GRAFT_DAMPING_N_S,
+                              source=f"graft {candidate.graft}, candidate {candidate.id}"))
+    return bundles
+
+
+def _with_strains(knee: KneeModel, bundles: list[Bundle], strains) -> KneeModel:
+    return with_bundles(knee, *(b.model_copy(update={"reference_strain": float(s)})
+                                for b, s in zip(bundles, strains, strict=True)))
+
+
+def reconstructed(injured: KneeModel, intact: KneeModel, candidate: Candidate) -> KneeModel:
+    """The injured knee with the candidate's graft fixed as the candidate says."""
+    bundles = graft_bundles(intact, candidate)
+    if not isinstance(candidate.tension, Pretension):
+        # l0 = native l0 (1 + change); the reference strain at extension is then L_ext / l0 - 1
+        change = candidate.tension.resting_length_change_pct / 100.0
+        native = dict(zip(intact.bundles.names, intact.bundles.zero_load_length, strict=True))
+        probe = _with_strains(injured, bundles, [0.0] * len(bundles))
+        at_extension = probe.bundles.reference_length[-len(bundles):]
+        l0 = np.array([native[NATIVE[b.name]] for b in bundles]) * (1.0 + change)
+        return _with_strains(injured, bundles, at_extension / l0 - 1.0)
+    return _pretensioned(injured, bundles, candidate.tension)
+
+
+def _pretensioned(injured: KneeModel, bundles: list[Bundle], tension: Pretension) -> KneeModel:
+    flexion = np.radians(tension.fixation_flexion_deg)
+    q_slack = equilibrium.unloaded_pose(injured, flexion)
+    target = tension.pretension_n / len(bundles)
+    state = {"q": q_slack}
+
+    def tensions(strains) -> np.ndarray:
+        knee = _with_strains(injured, bundles, strains)
+        state["q"] = equilibrium.solve(knee, state["q"])
+        return evaluate(knee, state["q"]).tensions[0, knee.n_bundles - len(bundles): knee.n_bundles]
+
+    # strain at extension such that the bundle is just taut at the unloaded fixation pose
+    slack = _with_strains(injured, bundles, [0.0] * len(bundles))
+    lengths = evaluate(slack, q_slack).lengths[0, slack.n_bundles - len(bundles): slack.n_bundles]
+    at_extension = slack.bundles.reference_length[-len(bundles):]
+    taut = at_extension / lengths - 1.0
+    if target == 0.0:
+        return _with_strains(injured, bundles, taut)
+    # each bundle's tension rises with its own strain: set them in turn (Gauss-Seidel) until
+    # all are taut, then Newton on all together, since the bundles share the load
+    strains = np.array(taut, dtype=float)
+    for _ in range(GAUSS_SEIDEL_SWEEPS):
+        for i in range(len(bundles)):
+            def own(s, i=i):
+                trial = strains.copy()
+                trial[i] = s
+                return tensions(trial)[i] - target
+
+            strains[i] = brentq(own, taut[i] - 0.05, taut[i] + 0.25, xtol=1e-8)
+    for _ in range(NEWTON_STEPS):
+        miss = tensions(strains) - target
+        if np.max(np.abs(miss)) <= TENSION_TOLERANCE_N:
+            return _with_strains(injured, bundles, strains)
+        jacobian = np.empty((len(bundles), len(bundles)))
+        for j in range(len(bundles)):
+            shifted = strains.copy()
+            shifted[j] += FD_STRAIN
+            jacobian[:, j] = (tensions(shifted) - target - miss) / FD_STRAIN
+        strains = strains - np.linalg.solve(jacobian, miss)
+    raise equilibrium.ConvergenceError(f"graft tensioning did not reach {target:g} N per bundle "
+                                       f"(got {np.round(tensions(strains), 2).tolist()} N)")
