@@ -183,6 +183,76 @@ def cmd_plan(args) -> int:
     return 0
 
 
+def cmd_migrate(args) -> int:
+    from .db.migrate import upgrade
+
+    upgrade()
+    print("database at the latest schema")
+    return 0
+
+
+def cmd_user_create(args) -> int:
+    from sqlalchemy import select
+
+    from .api.security import hash_password
+    from .db.migrate import upgrade
+    from .db.models import User
+    from .db.session import new_session
+
+    password = sys.stdin.readline().rstrip("\n")
+    if len(password) < 8:
+        print("error: password: give at least 8 characters on standard input", file=sys.stderr)
+        return 2
+    upgrade()
+    with new_session() as session, session.begin():
+        if session.scalar(select(User).where(User.username == args.username)) is not None:
+            print(f"error: username: {args.username!r} is taken", file=sys.stderr)
+            return 2
+        session.add(User(username=args.username, password_hash=hash_password(password), role=args.role))
+    print(f"created {args.role} {args.username}")
+    return 0
+
+
+def cmd_worker(args) -> int:
+    from .db.migrate import upgrade
+    from .jobs.worker import reap_once, run_workers
+
+    upgrade()
+    reap_once()
+    run_workers(args.workers)
+    return 0
+
+
+def cmd_serve(args) -> int:
+    import os
+    import subprocess
+
+    import uvicorn
+
+    from .api.app import create_app
+    from .config import settings
+    from .db.migrate import upgrade
+    from .jobs.worker import start_reaper_thread
+
+    upgrade()
+    config = settings()
+    env = {**os.environ, "ACLDSS_DATA_DIR": str(config.data_dir)}
+    worker = None
+    if args.workers > 0:
+        worker = subprocess.Popen([sys.executable, "-m", "acldss.cli", "worker", "--workers", str(args.workers)],
+                                  env=env, start_new_session=True)
+    start_reaper_thread()
+    print(f"acldss: API and web app on http://{args.host}:{args.port}/ (OpenAPI at /docs); "
+          f"{args.workers} local worker(s); data in {config.data_dir}", flush=True)
+    try:
+        uvicorn.run(create_app(), host=args.host, port=args.port, log_level="warning")
+    finally:
+        if worker is not None:
+            os.killpg(worker.pid, 15)
+            worker.wait(timeout=30)
+    return 0
+
+
 def _print_table(points, key, key_label):
     names = list(points[0]["ligaments"])
     header = f"{key_label:>8s} {'ant mm':>7s} {'int deg':>8s} " + " ".join(f"{n:>13s}" for n in names)
@@ -233,6 +303,22 @@ def parser() -> argparse.ArgumentParser:
     imp.add_argument("path", help="the .osim file (meshes it names are read from beside it)")
     imp.add_argument("--out", required=True, help="the model file (.toml) to write")
     imp.set_defaults(func=cmd_model_import_osim)
+
+    serve = sub.add_parser("serve", help="migrate the database, start the API and local workers")
+    serve.add_argument("--host", default="127.0.0.1")
+    serve.add_argument("--port", type=int, default=8000)
+    serve.add_argument("--workers", type=int, default=2, help="local job workers (0: none)")
+    serve.set_defaults(func=cmd_serve)
+    work = sub.add_parser("worker", help="run job workers (for more machines)")
+    work.add_argument("--workers", type=int, default=2)
+    work.set_defaults(func=cmd_worker)
+    migrate = sub.add_parser("migrate", help="bring the database to the latest schema")
+    migrate.set_defaults(func=cmd_migrate)
+    user = sub.add_parser("user", help="accounts").add_subparsers(dest="action", required=True)
+    create = user.add_parser("create", help="make a user; the password is read from standard input")
+    create.add_argument("--username", required=True)
+    create.add_argument("--role", choices=["admin", "clinician"], required=True)
+    create.set_defaults(func=cmd_user_create)
 
     cal = sub.add_parser("calibrate", help="fit the knee to a patient's Lachman test (eq. 3.7)")
     cal.add_argument("--lachman", required=True, help="the injured knee's test: CSV or JSON")

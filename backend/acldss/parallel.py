@@ -27,6 +27,15 @@ def run_all(fn, tasks: list, workers: int | None = None, progress=None, cancel=N
     if not tasks:
         return []
     workers = max(1, min(workers or multiprocessing.cpu_count(), len(tasks)))
+    if workers == 1:  # in this process: for job workers, whose processes may not have children
+        results = []
+        for k, task in enumerate(tasks):
+            if cancel is not None and cancel():
+                raise Cancelled(f"cancelled with {len(tasks) - k} of {len(tasks)} {what} unfinished")
+            results.append(fn(task))
+            if progress is not None:
+                progress((k + 1) / len(tasks), f"{k + 1} of {len(tasks)} {what} done")
+        return results
     with ProcessPoolExecutor(workers, mp_context=process_context()) as pool:
         futures = [pool.submit(fn, task) for task in tasks]
         pending = set(futures)

@@ -28,6 +28,7 @@ near-optimal starts (within 10 % of the best objective) agree on it as closely.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor, wait
@@ -281,9 +282,11 @@ def fit(problem: FitProblem, starts: int = 8, seed: int = 0, workers: int | None
     returns true, and the fit raises CalibrationCancelled."""
     started = time.perf_counter()
     points = start_points(problem, starts, seed)
+    workers = max(1, min(workers or multiprocessing.cpu_count(), len(points)))
+    if workers == 1:
+        return _fit_here(problem, points, progress, cancel, started)
     context = process_context()
     stop, counter = context.Event(), context.Value("q", 0)
-    workers = max(1, min(workers or multiprocessing.cpu_count(), len(points)))
     budget = len(points) * problem.max_evaluations
     with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
                              initargs=(stop, counter)) as pool:
@@ -300,4 +303,39 @@ def fit(problem: FitProblem, starts: int = 8, seed: int = 0, workers: int | None
         results = [f.result() for f in futures]
     if stop.is_set():
         raise CalibrationCancelled("calibration cancelled")
+    return FitResult(problem, results, time.perf_counter() - started)
+
+
+class _Polled:
+    """In-process stand-ins for the workers' stop flag and counter: the objective asks the
+    caller's ``cancel()`` and reports ``progress`` at most five times a second."""
+
+    def __init__(self, cancel, progress, budget):
+        self.cancel, self.progress, self.budget = cancel, progress, budget
+        self.value, self.stopped, self.last = 0, False, 0.0
+
+    def is_set(self) -> bool:
+        if time.perf_counter() - self.last >= 0.2:
+            self.last = time.perf_counter()
+            if self.progress is not None:
+                self.progress(min(self.value / self.budget, 0.99), f"{self.value} knee simulations")
+            self.stopped = self.stopped or bool(self.cancel is not None and self.cancel())
+        return self.stopped
+
+    def get_lock(self):
+        return contextlib.nullcontext()
+
+
+def _fit_here(problem, points, progress, cancel, started) -> FitResult:
+    """The starts one after another in this process (a job worker's, which may not fork)."""
+    polled = _Polled(cancel, progress, len(points) * problem.max_evaluations)
+    _init_worker(polled, polled)
+    try:
+        results = []
+        for u0 in points:
+            results.append(run_start(problem, u0))
+            if polled.stopped:
+                raise CalibrationCancelled("calibration cancelled")
+    finally:
+        _worker.clear()
     return FitResult(problem, results, time.perf_counter() - started)

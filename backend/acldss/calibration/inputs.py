@@ -29,11 +29,16 @@ class Strict(BaseModel):
 
 
 class Patient(Strict):
+    """The body size and side the model is personalised to.  ``side`` is the injured knee;
+    the API calls it ``injured_side``, and either name is accepted."""
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
     height_m: Annotated[float, Field(gt=1.0, lt=2.5, description="standing height")]
     mass_kg: Annotated[float, Field(gt=20.0, lt=300.0)]
     sex: Literal["female", "male", "other"] | None = None  # recorded, not used by the model
     birth_year: Annotated[int, Field(ge=1900, le=2100)] | None = None
-    side: Literal["left", "right"] = Field(description="the injured knee")
+    side: Literal["left", "right"] = Field(alias="injured_side", description="the injured knee")
 
 
 class MriLengths(Strict):

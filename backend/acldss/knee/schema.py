@@ -277,11 +277,24 @@ def _without_none(value):
     return value
 
 
+def dumps_spec(spec: KneeSpec) -> str:
+    """The model file's text."""
+    return tomli_w.dumps(_without_none(spec.model_dump(mode="json")))
+
+
+def loads_spec(text: str, origin: str = "<model>") -> KneeSpec:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ModelFileError(origin, [f"not TOML: {err}"]) from None
+    return parse_spec(data, origin)
+
+
 def write_spec(spec: KneeSpec, path: str | Path) -> None:
     """Write a model file; written to a temporary file first, so an existing file is
     either replaced whole or left as it was."""
     path = Path(path)
-    text = tomli_w.dumps(_without_none(spec.model_dump(mode="json")))
+    text = dumps_spec(spec)
     temporary = path.with_name(path.name + ".tmp")
     temporary.write_text(text)
     temporary.replace(path)

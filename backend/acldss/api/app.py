@@ -1,0 +1,49 @@
+"""The FastAPI application."""
+
+from __future__ import annotations
+
+import logging
+
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
+from sqlalchemy import text
+from sqlalchemy.exc import DBAPIError, OperationalError
+
+from ..db.session import engine
+from ..jobs.queue import reachable
+from .routers import auth, jobs, models, patients
+
+log = logging.getLogger("acldss.api")
+
+
+def create_app() -> FastAPI:
+    app = FastAPI(title="acldss", version="0.1.0",
+                  description="ACL reconstruction decision support: patients, calibration, planning.")
+    for router in (auth.router, patients.router, jobs.router, models.router):
+        app.include_router(router)
+
+    @app.exception_handler(OperationalError)
+    @app.exception_handler(DBAPIError)
+    async def database_down(request: Request, exc: DBAPIError):
+        # the request's transaction was rolled back: nothing half-written
+        log.warning("database unavailable: %s", type(exc.orig).__name__ if exc.orig else type(exc).__name__)
+        return JSONResponse({"detail": "the database is unavailable; try again shortly"}, status_code=503,
+                            headers={"Retry-After": "5"})
+
+    @app.get("/healthz", tags=["health"])
+    def healthz():
+        return {"status": "ok"}
+
+    @app.get("/readyz", tags=["health"])
+    def readyz():
+        checks = {"database": False, "queue": reachable()}
+        try:
+            with engine().connect() as connection:
+                connection.execute(text("SELECT 1"))
+            checks["database"] = True
+        except DBAPIError:
+            pass
+        ready = all(checks.values())
+        return JSONResponse({"status": "ready" if ready else "not ready", **checks}, status_code=200 if ready else 503)
+
+    return app

@@ -1,0 +1,67 @@
+"""Dependencies: a session per request, the current user, access to a patient, audit rows."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+from fastapi import Depends, HTTPException, status
+from fastapi.security import OAuth2PasswordBearer
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from ..db.models import AuditEntry, Patient, Token, User, as_utc, now
+from ..db.session import new_session
+from .security import token_hash
+
+oauth2 = OAuth2PasswordBearer(tokenUrl="/api/v1/auth/token", auto_error=False)
+
+
+def db() -> Iterator[Session]:
+    session = new_session()
+    try:
+        yield session
+        session.commit()
+    except Exception:
+        session.rollback()
+        raise
+    finally:
+        session.close()
+
+
+def current_user(token: str | None = Depends(oauth2), session: Session = Depends(db)) -> User:
+    unauthorized = HTTPException(status.HTTP_401_UNAUTHORIZED, "not logged in: send a bearer token",
+                                 headers={"WWW-Authenticate": "Bearer"})
+    if not token:
+        raise unauthorized
+    row = session.scalar(select(Token).where(Token.token_hash == token_hash(token)))
+    if row is None or (row.expires_at is not None and as_utc(row.expires_at) < now()):
+        raise unauthorized
+    return session.get(User, row.user_id)
+
+
+def admin(user: User = Depends(current_user)) -> User:
+    if user.role != "admin":
+        raise HTTPException(status.HTTP_403_FORBIDDEN, "only an admin may do this")
+    return user
+
+
+def audit(session: Session, user: User, action: str, resource: str, resource_id=None, patient_id=None) -> None:
+    session.add(AuditEntry(user_id=user.id, action=action, resource=resource,
+                           resource_id=None if resource_id is None else str(resource_id), patient_id=patient_id))
+
+
+def owned_patient(session: Session, user: User, patient_id: int) -> Patient:
+    """The patient if this user may see it; 404 otherwise, so that another clinician's
+    patients do not even show that they exist."""
+    patient = session.get(Patient, patient_id)
+    if patient is None or (user.role != "admin" and patient.owner_id != user.id):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no patient {patient_id}")
+    return patient
+
+
+def paging(offset: int = 0, limit: int = 50) -> tuple[int, int]:
+    if offset < 0 or not 1 <= limit <= 500:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY,
+                            [{"loc": ["query", "limit" if offset >= 0 else "offset"],
+                              "msg": "offset must be >= 0 and limit 1-500", "type": "value_error"}])
+    return offset, limit

@@ -1,0 +1,77 @@
+"""Job status, cancellation, listing."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from fastapi import APIRouter, Depends, HTTPException, status
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from ...db.models import Job, User
+from ...jobs import state
+from ..deps import current_user, db, paging
+from ..schemas import JobOut, Page
+
+router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
+RESULT_PATHS = {"calibration": "calibrations", "plan": "plans", "lachman": "simulations"}
+
+
+def job_out(session: Session, job: Job) -> JobOut:
+    result_url = None
+    if job.status == "succeeded":
+        result_url = (f"/api/v1/jobs/{job.id}/result" if job.kind == "lachman" else
+                      f"/api/v1/patients/{job.patient_id}/{RESULT_PATHS[job.kind]}/{job.id}")
+    return JobOut(id=job.id, kind=job.kind, status=job.status, progress=job.progress, message=job.message,
+                  queue_position=state.queue_position(session, job), attempts=job.attempts, error=job.error,
+                  result_url=result_url, patient_id=job.patient_id, created_at=job.created_at,
+                  finished_at=job.finished_at)
+
+
+def _owned(session: Session, user: User, job_id: str) -> Job:
+    job = session.get(Job, job_id)
+    if job is None or (user.role != "admin" and job.owner_id != user.id):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no job {job_id}")
+    return job
+
+
+@router.get("", response_model=Page[JobOut])
+def list_jobs(status_: Literal["queued", "running", "succeeded", "failed", "cancelled"] | None = None,
+              page: tuple[int, int] = Depends(paging), user: User = Depends(current_user),
+              session: Session = Depends(db), status: str | None = None):
+    wanted = status_ or status
+    if wanted is not None and wanted not in ("queued", "running", "succeeded", "failed", "cancelled"):
+        raise HTTPException(422, [{"loc": ["query", "status"], "type": "value_error",
+                                   "msg": "status must be queued, running, succeeded, failed or cancelled"}])
+    offset, limit = page
+    query = select(Job)
+    if user.role != "admin":
+        query = query.where(Job.owner_id == user.id)
+    if wanted:
+        query = query.where(Job.status == wanted)
+    total = session.scalar(select(func.count()).select_from(query.subquery()))
+    rows = session.scalars(query.order_by(Job.created_at).offset(offset).limit(limit)).all()
+    return Page(items=[job_out(session, j) for j in rows], total=total, offset=offset, limit=limit)
+
+
+@router.get("/{job_id}", response_model=JobOut)
+def read_job(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+    return job_out(session, _owned(session, user, job_id))
+
+
+@router.post("/{job_id}/cancel", response_model=JobOut)
+def cancel_job(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+    job = _owned(session, user, job_id)
+    state.request_cancel(session, job)
+    session.flush()
+    return job_out(session, job)
+
+
+@router.get("/{job_id}/result")
+def read_result(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+    from ...db.models import Result
+
+    job = _owned(session, user, job_id)
+    if job.status != "succeeded":
+        raise HTTPException(status.HTTP_409_CONFLICT, f"the job is {job.status}")
+    return session.scalar(select(Result.data).where(Result.job_id == job_id))

@@ -1,0 +1,45 @@
+"""Knee models: the generic knee and each patient's calibrated knees, as model files."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Depends, HTTPException, Response
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from ...db.models import KneeModelRow, Patient, User
+from ...knee.model import load_model
+from ...knee.schema import DEFAULT_MODEL
+from ..deps import audit, current_user, db
+
+router = APIRouter(prefix="/api/v1/models", tags=["models"])
+TOML = "application/toml"
+
+
+def _visible(session: Session, user: User):
+    query = select(KneeModelRow)
+    if user.role != "admin":
+        query = query.join(Patient, Patient.id == KneeModelRow.patient_id).where(Patient.owner_id == user.id)
+    return query
+
+
+@router.get("")
+def list_models(user: User = Depends(current_user), session: Session = Depends(db)):
+    generic = load_model()
+    items = [{"content_hash": generic.content_hash, "kind": "generic", "patient_id": None,
+              "url": f"/api/v1/models/{generic.content_hash}"}]
+    for row in session.scalars(_visible(session, user).order_by(KneeModelRow.id)).all():
+        items.append({"content_hash": row.content_hash, "kind": row.kind, "patient_id": row.patient_id,
+                      "job_id": row.job_id, "created_at": row.created_at, "url": f"/api/v1/models/{row.content_hash}"})
+    return {"items": items, "total": len(items), "offset": 0, "limit": len(items)}
+
+
+@router.get("/{content_hash}")
+def download_model(content_hash: str, user: User = Depends(current_user), session: Session = Depends(db)):
+    if content_hash == load_model().content_hash:
+        return Response(DEFAULT_MODEL.read_text(), media_type=TOML)
+    row = session.scalar(_visible(session, user).where(KneeModelRow.content_hash == content_hash).limit(1))
+    if row is None:
+        raise HTTPException(404, f"no model {content_hash}")
+    audit(session, user, "read", "model", content_hash, row.patient_id)
+    return Response(row.spec_toml, media_type=TOML,
+                    headers={"Content-Disposition": f'attachment; filename="knee-{content_hash}.toml"'})

@@ -1,0 +1,273 @@
+"""Patients and their data: Lachman tests, MRI lengths, and the jobs run for them."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Depends, Header, HTTPException, Response, status
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from ...calibration.inputs import LachmanTest, MriLengths
+from ...db.models import Job, KneeModelRow, LachmanTestRow, MriRow, Patient, Result, User
+from ...jobs import state
+from ...jobs.queue import enqueue
+from ...knee.schema import DEFAULT_MODEL
+from ..deps import audit, current_user, db, owned_patient, paging
+from ..schemas import (CalibrationRequest, JobCreated, LachmanRequest, LachmanTestOut, Page, PatientIn, PatientOut,
+                       PlanRequest)
+
+router = APIRouter(prefix="/api/v1/patients", tags=["patients"])
+
+
+def _out(p: Patient) -> PatientOut:
+    return PatientOut(id=p.id, code=p.code, birth_year=p.birth_year, sex=p.sex, height_m=p.height_m,
+                      mass_kg=p.mass_kg, injured_side=p.injured_side, created_at=p.created_at, updated_at=p.updated_at)
+
+
+def _fields(body: PatientIn) -> dict:
+    return {"code": body.code, "birth_year": body.birth_year, "sex": body.sex, "height_m": body.height_m,
+            "mass_kg": body.mass_kg, "injured_side": body.side}
+
+
+def _code_free(session: Session, user: User, code: str, except_id: int | None = None) -> None:
+    clash = session.scalar(select(Patient.id).where(Patient.owner_id == user.id, Patient.code == code))
+    if clash is not None and clash != except_id:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"you already have a patient with code {code!r}")
+
+
+@router.post("", response_model=PatientOut, status_code=201)
+def create_patient(body: PatientIn, user: User = Depends(current_user), session: Session = Depends(db)):
+    _code_free(session, user, body.code)
+    patient = Patient(owner_id=user.id, **_fields(body))
+    session.add(patient)
+    session.flush()
+    audit(session, user, "create", "patient", patient.id, patient.id)
+    return _out(patient)
+
+
+@router.get("", response_model=Page[PatientOut])
+def list_patients(code: str | None = None, page: tuple[int, int] = Depends(paging),
+                  user: User = Depends(current_user), session: Session = Depends(db)):
+    offset, limit = page
+    query = select(Patient)
+    if user.role != "admin":
+        query = query.where(Patient.owner_id == user.id)
+    if code:
+        query = query.where(Patient.code.contains(code, autoescape=True))
+    total = session.scalar(select(func.count()).select_from(query.subquery()))
+    rows = session.scalars(query.order_by(Patient.id).offset(offset).limit(limit)).all()
+    for p in rows:
+        audit(session, user, "read", "patient", p.id, p.id)
+    return Page(items=[_out(p) for p in rows], total=total, offset=offset, limit=limit)
+
+
+@router.get("/{patient_id}", response_model=PatientOut)
+def read_patient(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+    patient = owned_patient(session, user, patient_id)
+    audit(session, user, "read", "patient", patient_id, patient_id)
+    return _out(patient)
+
+
+@router.put("/{patient_id}", response_model=PatientOut)
+def update_patient(patient_id: int, body: PatientIn, user: User = Depends(current_user),
+                   session: Session = Depends(db)):
+    patient = owned_patient(session, user, patient_id)
+    _code_free(session, user, body.code, except_id=patient_id)
+    for key, value in _fields(body).items():
+        setattr(patient, key, value)
+    audit(session, user, "update", "patient", patient_id, patient_id)
+    session.flush()
+    return _out(patient)
+
+
+@router.delete("/{patient_id}", status_code=204)
+def delete_patient(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+    patient = owned_patient(session, user, patient_id)
+    audit(session, user, "delete", "patient", patient_id, patient_id)
+    session.delete(patient)
+    return Response(status_code=204)
+
+
+@router.post("/{patient_id}/lachman-tests", response_model=LachmanTestOut, status_code=201)
+def add_lachman_test(patient_id: int, body: LachmanTest, user: User = Depends(current_user),
+                     session: Session = Depends(db)):
+    owned_patient(session, user, patient_id)
+    row = LachmanTestRow(patient_id=patient_id, device=body.device, flexion_deg=body.flexion_deg, knee=body.knee,
+                         date=body.date, points=[p.model_dump() for p in body.points])
+    session.add(row)
+    session.flush()
+    audit(session, user, "create", "lachman_test", row.id, patient_id)
+    return LachmanTestOut(id=row.id, **body.model_dump())
+
+
+def _test(row: LachmanTestRow) -> LachmanTest:
+    return LachmanTest(device=row.device, flexion_deg=row.flexion_deg, knee=row.knee, date=row.date, points=row.points)
+
+
+@router.get("/{patient_id}/lachman-tests", response_model=Page[LachmanTestOut])
+def list_lachman_tests(patient_id: int, page: tuple[int, int] = Depends(paging), user: User = Depends(current_user),
+                       session: Session = Depends(db)):
+    owned_patient(session, user, patient_id)
+    offset, limit = page
+    query = select(LachmanTestRow).where(LachmanTestRow.patient_id == patient_id)
+    total = session.scalar(select(func.count()).select_from(query.subquery()))
+    rows = session.scalars(query.order_by(LachmanTestRow.id).offset(offset).limit(limit)).all()
+    audit(session, user, "read", "lachman_tests", None, patient_id)
+    return Page(items=[LachmanTestOut(id=r.id, **_test(r).model_dump()) for r in rows], total=total,
+                offset=offset, limit=limit)
+
+
+@router.put("/{patient_id}/mri", response_model=MriLengths)
+def set_mri(patient_id: int, body: MriLengths, user: User = Depends(current_user), session: Session = Depends(db)):
+    owned_patient(session, user, patient_id)
+    row = session.get(MriRow, patient_id) or MriRow(patient_id=patient_id)
+    for key, value in body.model_dump().items():
+        setattr(row, key, value)
+    session.add(row)
+    audit(session, user, "update", "mri", patient_id, patient_id)
+    return body
+
+
+@router.get("/{patient_id}/mri", response_model=MriLengths)
+def read_mri(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+    owned_patient(session, user, patient_id)
+    row = session.get(MriRow, patient_id)
+    audit(session, user, "read", "mri", patient_id, patient_id)
+    return MriLengths() if row is None else MriLengths(**{k: getattr(row, k) for k in MriLengths.model_fields})
+
+
+def _start(session, user, kind, patient_id, inputs, key, response) -> JobCreated:
+    job, created = state.create(session, kind, user.id, patient_id, inputs, key)
+    session.flush()
+    audit(session, user, "create", f"{kind}_job", job.id, patient_id)
+    session.commit()  # the row exists before a worker can look for it
+    if created:
+        enqueue(job.id)
+    url = f"/api/v1/jobs/{job.id}"
+    response.headers["Location"] = url
+    response.status_code = status.HTTP_202_ACCEPTED
+    return JobCreated(job_id=job.id, status_url=url)
+
+
+def _latest(session, patient_id, knee) -> LachmanTestRow | None:
+    return session.scalar(select(LachmanTestRow).where(LachmanTestRow.patient_id == patient_id,
+                                                       LachmanTestRow.knee == knee)
+                          .order_by(LachmanTestRow.id.desc()).limit(1))
+
+
+def _unprocessable(field: str, message: str) -> HTTPException:
+    return HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY,
+                         [{"loc": ["body", field], "msg": message, "type": "value_error"}])
+
+
+@router.post("/{patient_id}/calibrations", response_model=JobCreated, status_code=202)
+def start_calibration(patient_id: int, response: Response, body: CalibrationRequest | None = None,
+                      idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
+                      session: Session = Depends(db)):
+    patient = owned_patient(session, user, patient_id)
+    body = body or CalibrationRequest()
+    injured = _latest(session, patient_id, "injured")
+    if injured is None:
+        raise _unprocessable("lachman-tests", "add the injured knee's Lachman test before calibrating")
+    contralateral = _latest(session, patient_id, "contralateral")
+    mri = session.get(MriRow, patient_id)
+    inputs = {
+        "patient_id": patient_id,
+        "patient": {"height_m": patient.height_m, "mass_kg": patient.mass_kg, "sex": patient.sex,
+                    "birth_year": patient.birth_year, "side": patient.injured_side},
+        "injured": _test(injured).model_dump(mode="json"),
+        "contralateral": _test(contralateral).model_dump(mode="json") if contralateral else None,
+        "mri": None if mri is None else {k: getattr(mri, k) for k in MriLengths.model_fields},
+        "starts": body.starts, "seed": body.seed,
+    }
+    return _start(session, user, "calibration", patient_id, inputs, idempotency_key, response)
+
+
+def _jobs_of(session, patient_id, kind) -> list[Job]:
+    return session.scalars(select(Job).where(Job.patient_id == patient_id, Job.kind == kind)
+                           .order_by(Job.created_at.desc())).all()
+
+
+def _result(session, patient_id, kind, job_id) -> dict:
+    job = session.get(Job, job_id)
+    if job is None or job.patient_id != patient_id or job.kind != kind:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no {kind} {job_id} for patient {patient_id}")
+    if job.status != "succeeded":
+        raise HTTPException(status.HTTP_409_CONFLICT, f"the {kind} is {job.status}; see /api/v1/jobs/{job_id}")
+    return session.scalar(select(Result.data).where(Result.job_id == job_id))
+
+
+def _summaries(session, patient_id, kind) -> list[dict]:
+    return [{"job_id": j.id, "status": j.status, "created_at": j.created_at, "finished_at": j.finished_at,
+             "result_url": f"/api/v1/patients/{patient_id}/{kind}s/{j.id}" if j.status == "succeeded" else None}
+            for j in _jobs_of(session, patient_id, kind)]
+
+
+@router.get("/{patient_id}/calibrations")
+def list_calibrations(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+    owned_patient(session, user, patient_id)
+    audit(session, user, "read", "calibrations", None, patient_id)
+    items = _summaries(session, patient_id, "calibration")
+    return {"items": items, "total": len(items), "offset": 0, "limit": len(items)}
+
+
+@router.get("/{patient_id}/calibrations/{job_id}")
+def read_calibration(patient_id: int, job_id: str, user: User = Depends(current_user),
+                     session: Session = Depends(db)):
+    owned_patient(session, user, patient_id)
+    audit(session, user, "read", "calibration", job_id, patient_id)
+    return _result(session, patient_id, "calibration", job_id)
+
+
+def _calibrated_models(session, patient_id, job_id) -> dict[str, KneeModelRow]:
+    if job_id is None:
+        job = next((j for j in _jobs_of(session, patient_id, "calibration") if j.status == "succeeded"), None)
+        if job is None:
+            raise _unprocessable("calibration_job_id", "calibrate this patient before planning")
+        job_id = job.id
+    rows = session.scalars(select(KneeModelRow).where(KneeModelRow.job_id == job_id,
+                                                      KneeModelRow.patient_id == patient_id)).all()
+    if not rows:
+        raise _unprocessable("calibration_job_id", f"no calibrated knee from job {job_id} for this patient")
+    return {r.kind: r for r in rows}
+
+
+@router.post("/{patient_id}/plans", response_model=JobCreated, status_code=202)
+def start_plan(patient_id: int, response: Response, body: PlanRequest | None = None,
+               idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
+               session: Session = Depends(db)):
+    owned_patient(session, user, patient_id)
+    body = body or PlanRequest()
+    models = _calibrated_models(session, patient_id, body.calibration_job_id)
+    inputs = {"patient_id": patient_id, "options": body.options.model_dump(mode="json"),
+              "injured_model": models["calibrated"].spec_toml, "intact_model": models["intact_twin"].spec_toml}
+    return _start(session, user, "plan", patient_id, inputs, idempotency_key, response)
+
+
+@router.get("/{patient_id}/plans")
+def list_plans(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+    owned_patient(session, user, patient_id)
+    audit(session, user, "read", "plans", None, patient_id)
+    items = _summaries(session, patient_id, "plan")
+    return {"items": items, "total": len(items), "offset": 0, "limit": len(items)}
+
+
+@router.get("/{patient_id}/plans/{job_id}")
+def read_plan(patient_id: int, job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+    owned_patient(session, user, patient_id)
+    audit(session, user, "read", "plan", job_id, patient_id)
+    return _result(session, patient_id, "plan", job_id)
+
+
+@router.post("/{patient_id}/simulations", response_model=JobCreated, status_code=202)
+def start_lachman(patient_id: int, response: Response, body: LachmanRequest | None = None,
+                  idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
+                  session: Session = Depends(db)):
+    """A simulated Lachman test on the patient's calibrated knee (or its twin, or the generic knee)."""
+    owned_patient(session, user, patient_id)
+    body = body or LachmanRequest()
+    if body.model == "generic":
+        toml = DEFAULT_MODEL.read_text()
+    else:
+        toml = _calibrated_models(session, patient_id, None)[body.model].spec_toml
+    inputs = {"patient_id": patient_id, "model": toml, "flexion_deg": body.flexion_deg, "forces_n": body.forces_n}
+    return _start(session, user, "lachman", patient_id, inputs, idempotency_key, response)

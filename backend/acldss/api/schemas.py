@@ -1,0 +1,110 @@
+"""Request and response shapes.  Patient data, Lachman tests, MRI lengths and plan options
+are the engine's own schemas (``calibration.inputs``, ``planning.candidates``)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Generic, Literal, TypeVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..calibration.inputs import LachmanTest, Patient
+from ..planning.candidates import PlanOptions
+
+T = TypeVar("T")
+
+
+class PatientIn(Patient):
+    """A patient record: the engine's Patient with a pseudonymous code; no name is needed
+    (nor wanted), and birth year and sex are required here."""
+
+    code: Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9._-]+$",
+                               description="pseudonymous code: letters, digits, . _ -")]
+    sex: Literal["female", "male", "other"]
+    birth_year: Annotated[int, Field(ge=1900, le=2100)]
+
+
+class PatientOut(BaseModel):
+    id: int
+    code: str
+    birth_year: int
+    sex: str
+    height_m: float
+    mass_kg: float
+    injured_side: str
+    created_at: datetime
+    updated_at: datetime
+
+
+class LachmanTestOut(LachmanTest):
+    id: int
+
+
+class Page(BaseModel, Generic[T]):
+    items: list[T]
+    total: int
+    offset: int
+    limit: int
+
+
+class JobCreated(BaseModel):
+    job_id: str
+    status_url: str
+
+
+class JobOut(BaseModel):
+    id: str
+    kind: str
+    status: str
+    progress: float
+    message: str
+    queue_position: int | None
+    attempts: int
+    error: str | None
+    result_url: str | None
+    patient_id: int | None
+    created_at: datetime
+    finished_at: datetime | None
+
+
+class CalibrationRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    starts: Annotated[int, Field(ge=1, le=64)] = 8
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
+class PlanRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    options: PlanOptions = Field(default_factory=PlanOptions)
+    calibration_job_id: str | None = Field(default=None, description="default: the latest calibration")
+
+
+class LachmanRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    flexion_deg: Annotated[float, Field(ge=0.0, le=120.0)] = 25.0
+    forces_n: Annotated[list[Annotated[float, Field(ge=0.0, le=500.0)]], Field(min_length=1, max_length=20)] = [
+        0.0, 30.0, 67.0, 89.0, 100.0, 134.0]
+    model: Literal["calibrated", "intact_twin", "generic"] = "calibrated"
+
+
+class UserIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    username: Annotated[str, Field(min_length=3, max_length=64, pattern=r"^[A-Za-z0-9._-]+$")]
+    password: Annotated[str, Field(min_length=8, max_length=256)]
+    role: Literal["clinician", "admin"] = "clinician"
+
+
+class UserOut(BaseModel):
+    id: int
+    username: str
+    role: str
+
+
+class TokenOut(BaseModel):
+    access_token: str
+    token_type: str = "bearer"
+
+
+class ApiKeyIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: Annotated[str, Field(min_length=1, max_length=64)]

@@ -1,0 +1,40 @@
+"""The queue: SqliteHuey in the data folder by default, RedisHuey for a redis:// URL."""
+
+from __future__ import annotations
+
+from huey import RedisHuey, SqliteHuey
+
+from ..config import settings
+
+
+def _make_huey():
+    url = settings().queue_url
+    if url.startswith(("redis://", "rediss://")):
+        return RedisHuey("acldss", url=url)
+    return SqliteHuey("acldss", filename=url.removeprefix("sqlite:///"))
+
+
+HUEY = _make_huey()
+
+
+@HUEY.task(retries=0)
+def execute(job_id: str) -> None:
+    """Run a job; its row says whether it is still ours to run (see state.claim)."""
+    from .run import run_job
+
+    run_job(job_id)
+
+
+def enqueue(job_id: str, delay_s: float = 0.0) -> None:
+    if delay_s > 0:
+        execute.schedule((job_id,), delay=delay_s)
+    else:
+        execute(job_id)
+
+
+def reachable() -> bool:
+    try:
+        HUEY.pending_count()
+        return True
+    except Exception:  # any storage error means: not reachable
+        return False

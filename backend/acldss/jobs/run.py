@@ -1,0 +1,116 @@
+"""Running a job in a worker: claim it, run the engine with progress and cancellation
+wired to the job row, store the result with the status change."""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import time
+import uuid
+
+from ..calibration import calibrate
+from ..calibration.inputs import LachmanTest, MriLengths, Patient
+from ..db.models import KneeModelRow
+from ..knee.equilibrium import ConvergenceError
+from ..knee.model import compile_model
+from ..knee.schema import DEFAULT_MODEL, ModelFileError, dumps_spec, load_spec, loads_spec
+from ..parallel import Cancelled
+from ..planning import plan
+from ..planning.candidates import PlanOptions
+from ..protocols.lachman import lachman
+from . import state
+
+log = logging.getLogger("acldss.jobs")
+REPORT_EVERY_S = 0.5
+# engine processes per job; 1 runs the job in the worker's own process (whose huey
+# process workers may not have children); more workers give more throughput instead
+PARALLELISM = int(os.environ.get("ACLDSS_JOB_PROCESSES", "1"))
+
+
+class Reporter:
+    """Progress and cancellation for the engine, through the job row (at most twice a second)."""
+
+    def __init__(self, job_id: str, worker_id: str):
+        self.job_id, self.worker_id = job_id, worker_id
+        self.last, self.cancelled = 0.0, False
+        self.fraction, self.message = 0.0, "started"
+
+    def progress(self, fraction: float, message: str) -> None:
+        self.fraction, self.message = fraction, message
+        self._report(force=False)
+
+    def cancel(self) -> bool:
+        self._report(force=False)
+        return self.cancelled
+
+    def _report(self, force: bool) -> None:
+        if force or time.monotonic() - self.last >= REPORT_EVERY_S:
+            self.last = time.monotonic()
+            self.cancelled = state.renew(self.job_id, self.worker_id, self.fraction, self.message) or self.cancelled
+
+
+def _calibration(inputs: dict, reporter: Reporter) -> tuple[dict, list[KneeModelRow]]:
+    result = calibrate(
+        load_spec(DEFAULT_MODEL), Patient.model_validate(inputs["patient"]),
+        LachmanTest.model_validate(inputs["injured"]),
+        LachmanTest.model_validate(inputs["contralateral"]) if inputs.get("contralateral") else None,
+        MriLengths.model_validate(inputs["mri"]) if inputs.get("mri") else None,
+        starts=inputs.get("starts", 8), seed=inputs.get("seed", 0), workers=PARALLELISM,
+        progress=reporter.progress, cancel=reporter.cancel)
+    models = []
+    for kind, spec in (("calibrated", result.injured), ("intact_twin", result.intact_twin)):
+        models.append(KneeModelRow(content_hash=compile_model(spec).content_hash, patient_id=inputs["patient_id"],
+                                   kind=kind, spec_toml=dumps_spec(spec)))
+    summary = result.summary()
+    summary["models"] = {row.kind: row.content_hash for row in models}
+    return summary, models
+
+
+def _plan(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
+    injured = compile_model(loads_spec(inputs["injured_model"]))
+    intact = compile_model(loads_spec(inputs["intact_model"]))
+    result = plan(injured, intact, PlanOptions.model_validate(inputs["options"]), workers=PARALLELISM,
+                  progress=reporter.progress, cancel=reporter.cancel)
+    result["models"] = {"injured": injured.content_hash, "intact_twin": intact.content_hash}
+    return result, []
+
+
+def _lachman(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
+    knee = compile_model(loads_spec(inputs["model"]))
+    return lachman(knee, inputs["flexion_deg"], inputs["forces_n"]), []
+
+
+RUNNERS = {"calibration": _calibration, "plan": _plan, "lachman": _lachman}
+
+
+def run_job(job_id: str) -> None:
+    from .queue import enqueue
+
+    worker = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:6]}"
+    if not state.claim(job_id, worker):
+        return  # taken, cancelled, finished, or not yet due: the row says which
+    from ..db.models import Job
+    from ..db.session import new_session
+
+    with new_session() as session:
+        job = session.get(Job, job_id)
+        kind, inputs = job.kind, job.inputs
+    log.info("job %s (%s) started by %s", job_id, kind, worker)
+    reporter = Reporter(job_id, worker)
+    try:
+        data, models = RUNNERS[kind](inputs, reporter)
+        state.succeed(job_id, worker, data, models)
+        log.info("job %s succeeded", job_id)
+    except state.JobLost:
+        log.warning("job %s: lease lost; another worker owns it now", job_id)
+    except Cancelled:
+        state.finish_unsuccessfully(job_id, worker, "cancelled", "cancelled at the user's request", retry=False)
+    except (ValueError, ModelFileError, ConvergenceError) as err:  # the inputs', not the machine's
+        state.finish_unsuccessfully(job_id, worker, "failed", str(err), retry=False)
+        log.info("job %s failed: %s", job_id, type(err).__name__)
+    except Exception as err:  # a transient failure: database, disk, memory
+        log.exception("job %s: %s", job_id, type(err).__name__)
+        delay = state.finish_unsuccessfully(job_id, worker, "failed", f"{type(err).__name__}: {err}", retry=True)
+        if delay is not None:
+            enqueue(job_id, delay)

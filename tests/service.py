@@ -1,0 +1,115 @@
+"""Starting the real service for tests: a server (and workers) in their own processes,
+on a SQLite file or the PostgreSQL server on this machine, with the SQLite or Redis queue."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import httpx
+from sqlalchemy import create_engine, text
+
+POSTGRES_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+REDIS_URL = "redis://127.0.0.1:6379/15"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def reset_postgres() -> None:
+    engine = create_engine(POSTGRES_URL)
+    with engine.begin() as connection:
+        connection.execute(text("DROP SCHEMA public CASCADE"))
+        connection.execute(text("CREATE SCHEMA public"))
+    engine.dispose()
+
+
+def reset_redis() -> None:
+    import redis
+
+    redis.Redis.from_url(REDIS_URL).flushdb()
+
+
+def environment(data_dir: Path, backend: str, **extra) -> dict:
+    env = {**os.environ, "ACLDSS_DATA_DIR": str(data_dir), **extra}
+    env.pop("ACLDSS_DATABASE_URL", None)
+    env.pop("ACLDSS_QUEUE_URL", None)
+    if backend == "postgresql":
+        env["ACLDSS_DATABASE_URL"] = POSTGRES_URL
+        env["ACLDSS_QUEUE_URL"] = REDIS_URL
+    return env
+
+
+@dataclass
+class Service:
+    env: dict
+    port: int
+    processes: list = field(default_factory=list)
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def cli(self, *args, stdin: str = "") -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "acldss.cli", *args], input=stdin, env=self.env,
+                              capture_output=True, text=True, timeout=120)
+
+    def start(self, *args) -> subprocess.Popen:
+        process = subprocess.Popen([sys.executable, "-m", "acldss.cli", *args], env=self.env,
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        self.processes.append(process)
+        return process
+
+    def serve(self, workers: int = 1) -> None:
+        self.start("serve", "--port", str(self.port), "--workers", str(workers))
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                if httpx.get(f"{self.url}/readyz", timeout=2).status_code == 200:
+                    return
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.3)
+        raise RuntimeError("the server did not become ready")
+
+    def kill(self, process, sig=signal.SIGKILL) -> None:
+        try:
+            os.killpg(process.pid, sig)
+        except ProcessLookupError:
+            pass
+        process.wait(timeout=30)
+
+    def stop(self) -> None:
+        for process in self.processes:
+            if process.poll() is None:
+                self.kill(process, signal.SIGTERM)
+
+    def user(self, username: str, role: str, password: str = "a-long-password") -> httpx.Client:
+        made = self.cli("user", "create", "--username", username, "--role", role, stdin=password + "\n")
+        assert made.returncode == 0, made.stderr
+        return self.login(username, password)
+
+    def login(self, username: str, password: str = "a-long-password") -> httpx.Client:
+        token = httpx.post(f"{self.url}/api/v1/auth/token", data={"username": username, "password": password})
+        assert token.status_code == 200, token.text
+        return httpx.Client(base_url=self.url, timeout=60,
+                            headers={"Authorization": f"Bearer {token.json()['access_token']}"})
+
+
+def wait_for(client: httpx.Client, job_url: str, timeout_s: float = 240, until=("succeeded", "failed", "cancelled")):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        job = client.get(job_url).json()
+        if job["status"] in until:
+            return job
+        time.sleep(0.3)
+    raise AssertionError(f"job did not finish: {job}")

@@ -1,0 +1,178 @@
+"""The service over HTTP: a started server with a worker, on SQLite and on PostgreSQL."""
+
+import pytest
+import tomllib
+from sqlalchemy import create_engine, func, select
+
+from acldss.db.models import AuditEntry
+from service import Service, environment, free_port, reset_postgres, reset_redis, wait_for
+
+PATIENT = {"code": "KNEE-017", "birth_year": 1994, "sex": "female", "height_m": 1.68, "mass_kg": 61.0,
+           "injured_side": "left"}
+INJURED = {"device": "KT-1000", "flexion_deg": 25, "knee": "injured", "date": "2026-11-02",
+           "points": [{"force_n": 0, "anterior_translation_mm": 0.0}, {"force_n": 30, "anterior_translation_mm": 3.4},
+                      {"force_n": 67, "anterior_translation_mm": 7.4}, {"force_n": 89, "anterior_translation_mm": 9.0},
+                      {"force_n": 134, "anterior_translation_mm": 11.8}]}
+HEALTHY = {**INJURED, "knee": "contralateral",
+           "points": [{"force_n": 0, "anterior_translation_mm": 0.0}, {"force_n": 67, "anterior_translation_mm": 3.4},
+                      {"force_n": 89, "anterior_translation_mm": 3.9}, {"force_n": 134, "anterior_translation_mm": 4.7}]}
+SMALL_PLAN = {"options": {"bundles": ["single", "double"], "tibial_offsets_mm": [[0, 0], [-5, 0]],
+                          "tensions": [{"pretension_n": 20}]}}
+
+
+@pytest.fixture(scope="module", params=["sqlite", "postgresql"])
+def service(request, tmp_path_factory):
+    if request.param == "postgresql":
+        reset_postgres()
+        reset_redis()
+    svc = Service(environment(tmp_path_factory.mktemp(request.param), request.param), free_port())
+    svc.backend = request.param
+    svc.serve(workers=1)
+    yield svc
+    svc.stop()
+
+
+@pytest.fixture(scope="module")
+def admin(service):
+    return service.user("admin", "admin")
+
+
+@pytest.fixture(scope="module")
+def clinician(service, admin):
+    made = admin.post("/api/v1/users", json={"username": "dr-a", "password": "a-long-password", "role": "clinician"})
+    assert made.status_code == 201, made.text
+    return service.login("dr-a")
+
+
+@pytest.fixture(scope="module")
+def patient(clinician):
+    made = clinician.post("/api/v1/patients", json=PATIENT)
+    assert made.status_code == 201, made.text
+    return made.json()
+
+
+def test_whole_flow_from_patient_to_plan(service, clinician, patient):
+    pid = patient["id"]
+    assert clinician.post(f"/api/v1/patients/{pid}/lachman-tests", json=INJURED).status_code == 201
+    assert clinician.post(f"/api/v1/patients/{pid}/lachman-tests", json=HEALTHY).status_code == 201
+    assert clinician.put(f"/api/v1/patients/{pid}/mri", json={"pcl_length_mm": 35.0}).status_code == 200
+    tests = clinician.get(f"/api/v1/patients/{pid}/lachman-tests").json()
+    assert tests["total"] == 2 and tests["items"][0]["points"][1]["anterior_translation_mm"] == 3.4
+
+    started = clinician.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 2})
+    assert started.status_code == 202 and started.headers["location"] == started.json()["status_url"]
+    job = wait_for(clinician, started.json()["status_url"])
+    assert job["status"] == "succeeded", job
+    assert set(job) >= {"id", "kind", "status", "progress", "message", "queue_position", "attempts", "error",
+                        "result_url"}
+    calibration = clinician.get(job["result_url"]).json()
+    assert calibration["rms_mm"] < 1.0 and "aPCL" in calibration["parameters"]
+    assert isinstance(calibration["unidentifiable"], list) and calibration["intact_twin"]["rms_mm"] < 1.0
+
+    models = clinician.get("/api/v1/models").json()["items"]
+    kinds = {m["kind"] for m in models}
+    assert {"generic", "calibrated", "intact_twin"} <= kinds
+    calibrated = next(m for m in models if m["kind"] == "calibrated")
+    spec = tomllib.loads(clinician.get(calibrated["url"]).text)
+    assert spec["side"] == "left" and spec["provenance"]["rms_mm"] == pytest.approx(calibration["rms_mm"])
+
+    planned = clinician.post(f"/api/v1/patients/{pid}/plans", json=SMALL_PLAN)
+    assert planned.status_code == 202
+    job = wait_for(clinician, planned.json()["status_url"])
+    assert job["status"] == "succeeded", job
+    result = clinician.get(job["result_url"]).json()
+    assert [c["rank"] for c in result["candidates"]] == [1, 2, 3, 4]
+    assert len(result["candidates"][0]["curves"]["strain"]["graft_AM"]) == 91
+    assert clinician.get(f"/api/v1/patients/{pid}/plans").json()["total"] == 1
+
+
+def test_idempotency_key_returns_the_same_job(clinician, patient):
+    pid = patient["id"]
+    first = clinician.post(f"/api/v1/patients/{pid}/simulations", headers={"Idempotency-Key": "sim-1"},
+                           json={"model": "generic", "forces_n": [0, 89]})
+    second = clinician.post(f"/api/v1/patients/{pid}/simulations", headers={"Idempotency-Key": "sim-1"},
+                            json={"model": "generic", "forces_n": [0, 89]})
+    assert first.status_code == second.status_code == 202
+    assert first.json()["job_id"] == second.json()["job_id"]
+    job = wait_for(clinician, first.json()["status_url"])
+    result = clinician.get(job["result_url"]).json()
+    assert result["points"][1]["anterior_translation_mm"] > 2.0
+
+
+def test_other_clinicians_patients_stay_invisible(service, admin, clinician, patient):
+    admin.post("/api/v1/users", json={"username": "dr-b", "password": "a-long-password", "role": "clinician"})
+    other = service.login("dr-b")
+    pid = patient["id"]
+    for method, path in (("get", f"/api/v1/patients/{pid}"), ("get", f"/api/v1/patients/{pid}/lachman-tests"),
+                         ("put", f"/api/v1/patients/{pid}/mri"), ("delete", f"/api/v1/patients/{pid}"),
+                         ("post", f"/api/v1/patients/{pid}/calibrations")):
+        response = getattr(other, method)(path, **({"json": {}} if method in ("put", "post") else {}))
+        assert response.status_code == 404, (path, response.text)
+    assert other.get("/api/v1/patients").json()["total"] == 0
+    assert admin.get(f"/api/v1/patients/{pid}").status_code == 200  # admins see all
+    assert other.post("/api/v1/users", json={"username": "x-y-z", "password": "a-long-password"}).status_code == 403
+    import httpx
+
+    assert httpx.get(f"{service.url}/api/v1/patients").status_code == 401
+    assert httpx.get(f"{service.url}/api/v1/patients", headers={"Authorization": "Bearer nope"}).status_code == 401
+
+
+@pytest.mark.parametrize(("path", "body", "field"), [
+    ("patients", {**PATIENT, "height_m": 17.5}, "height_m"),
+    ("patients", {**PATIENT, "sex": "x"}, "sex"),
+    ("patients", {**PATIENT, "code": "Jane Doe"}, "code"),
+    ("patients", {k: v for k, v in PATIENT.items() if k != "mass_kg"}, "mass_kg"),
+    ("patients", {**PATIENT, "injured_side": "both"}, "injured_side"),
+    ("lachman-tests", {**INJURED, "flexion_deg": 130}, "flexion_deg"),
+    ("lachman-tests", {**INJURED, "points": INJURED["points"][:2]}, "points"),
+    ("lachman-tests", {**INJURED, "points": [INJURED["points"][0], {"force_n": 30, "anterior_translation_mm": 45},
+                                             INJURED["points"][2]]}, "anterior_translation_mm"),
+    ("lachman-tests", {**INJURED, "points": [INJURED["points"][0], INJURED["points"][2], INJURED["points"][1]]},
+     "points"),
+    ("lachman-tests", {**INJURED, "points": [INJURED["points"][0], {"force_n": "NaN", "anterior_translation_mm": 3},
+                                             INJURED["points"][2]]}, "force_n"),
+    ("lachman-tests", {**INJURED, "device": "tape"}, "device"),
+    ("mri", {"acl_length_mm": 3.8}, "acl_length_mm"),
+    ("plans", {"options": {"grafts": ["custom"]}}, "custom_stiffness_n_per_mm"),
+    ("calibrations", {"starts": 0}, "starts"),
+])
+def test_invalid_input_gets_422_with_the_field(clinician, patient, path, body, field):
+    url = "/api/v1/patients" if path == "patients" else f"/api/v1/patients/{patient['id']}/{path}"
+    method = clinician.put if path == "mri" else clinician.post
+    response = method(url, json=body)
+    assert response.status_code == 422, response.text
+    detail = response.json()["detail"]
+    assert any(field in ".".join(map(str, d["loc"])) or field in d["msg"] for d in detail), detail
+
+
+def test_jobs_that_cannot_start_say_why(clinician):
+    fresh = clinician.post("/api/v1/patients", json={**PATIENT, "code": "KNEE-018"}).json()
+    response = clinician.post(f"/api/v1/patients/{fresh['id']}/calibrations", json={})
+    assert response.status_code == 422 and "Lachman" in response.json()["detail"][0]["msg"]
+    response = clinician.post(f"/api/v1/patients/{fresh['id']}/plans", json={})
+    assert response.status_code == 422 and "calibrate" in response.json()["detail"][0]["msg"]
+    assert clinician.get("/api/v1/patients?limit=0").status_code == 422
+    assert clinician.get("/api/v1/jobs?status=done").status_code == 422
+    assert clinician.post("/api/v1/patients", json=PATIENT).status_code == 409  # the code is taken
+
+
+def test_cancelling_a_running_calibration(clinician, patient):
+    started = clinician.post(f"/api/v1/patients/{patient['id']}/calibrations", json={"starts": 16})
+    wait_for(clinician, started.json()["status_url"], until=("running",))
+    clinician.post(f"{started.json()['status_url']}/cancel")
+    job = wait_for(clinician, started.json()["status_url"])
+    assert job["status"] == "cancelled" and job["result_url"] is None
+
+
+def test_search_paging_and_audit(service, clinician, patient):
+    page = clinician.get("/api/v1/patients", params={"code": "KNEE-01", "limit": 1}).json()
+    assert page["total"] >= 1 and len(page["items"]) == 1 and page["limit"] == 1
+    clinician.get(f"/api/v1/patients/{patient['id']}")
+    url = service.env.get("ACLDSS_DATABASE_URL") or f"sqlite:///{service.env['ACLDSS_DATA_DIR']}/acldss.db"
+    engine = create_engine(url)
+    with engine.connect() as connection:
+        reads = connection.scalar(select(func.count()).select_from(AuditEntry).where(
+            AuditEntry.patient_id == patient["id"], AuditEntry.action == "read"))
+        actions = set(connection.scalars(select(AuditEntry.action).where(AuditEntry.patient_id == patient["id"])))
+    engine.dispose()
+    assert reads >= 3 and {"create", "read", "update"} <= actions
