@@ -223,13 +223,22 @@ def cmd_worker(args) -> int:
     return 0
 
 
+def _has_users() -> bool:
+    from sqlalchemy import select
+
+    from .db.models import User
+    from .db.session import new_session
+
+    with new_session() as session:
+        return session.scalar(select(User.id).limit(1)) is not None
+
+
 def cmd_serve(args) -> int:
     import os
     import subprocess
 
     import uvicorn
 
-    from .api.app import create_app
     from .config import settings
     from .db.migrate import upgrade
     from .jobs.worker import start_reaper_thread
@@ -242,10 +251,14 @@ def cmd_serve(args) -> int:
         worker = subprocess.Popen([sys.executable, "-m", "acldss.cli", "worker", "--workers", str(args.workers)],
                                   env=env, start_new_session=True)
     start_reaper_thread()
-    print(f"acldss: API and web app on http://{args.host}:{args.port}/ (OpenAPI at /docs); "
+    print(f"acldss: API on http://{args.host}:{args.port}/api/v1 (OpenAPI at http://{args.host}:{args.port}/docs); "
           f"{args.workers} local worker(s); data in {config.data_dir}", flush=True)
+    if not _has_users():
+        print("no users yet: create the first admin with  acldss user create --username admin --role admin",
+              flush=True)
     try:
-        uvicorn.run(create_app(), host=args.host, port=args.port, log_level="warning")
+        uvicorn.run("acldss.api.app:create_app", factory=True, host=args.host, port=args.port,
+                    workers=args.api_workers, log_level="warning")
     finally:
         if worker is not None:
             os.killpg(worker.pid, 15)
@@ -308,6 +321,7 @@ def parser() -> argparse.ArgumentParser:
     serve.add_argument("--host", default="127.0.0.1")
     serve.add_argument("--port", type=int, default=8000)
     serve.add_argument("--workers", type=int, default=2, help="local job workers (0: none)")
+    serve.add_argument("--api-workers", type=int, default=2, help="API server processes (default 2)")
     serve.set_defaults(func=cmd_serve)
     work = sub.add_parser("worker", help="run job workers (for more machines)")
     work.add_argument("--workers", type=int, default=2)

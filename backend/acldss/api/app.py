@@ -31,11 +31,11 @@ def create_app() -> FastAPI:
                             headers={"Retry-After": "5"})
 
     @app.get("/healthz", tags=["health"])
-    def healthz():
+    async def healthz():
         return {"status": "ok"}
 
     @app.get("/readyz", tags=["health"])
-    def readyz():
+    async def readyz():
         checks = {"database": False, "queue": reachable()}
         try:
             with engine().connect() as connection:

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import time
+from collections.abc import AsyncIterator
 
 from fastapi import Depends, HTTPException, status
 from fastapi.security import OAuth2PasswordBearer
@@ -16,7 +17,7 @@ from .security import token_hash
 oauth2 = OAuth2PasswordBearer(tokenUrl="/api/v1/auth/token", auto_error=False)
 
 
-def db() -> Iterator[Session]:
+async def db() -> AsyncIterator[Session]:
     session = new_session()
     try:
         yield session
@@ -28,18 +29,34 @@ def db() -> Iterator[Session]:
         session.close()
 
 
-def current_user(token: str | None = Depends(oauth2), session: Session = Depends(db)) -> User:
+# token hash -> (user, token expiry, when cached): saves the two lookups per request; a
+# deleted user or token stops working within TOKEN_CACHE_S
+TOKEN_CACHE_S = 30.0
+_tokens: dict[str, tuple[User, object, float]] = {}
+
+
+async def current_user(token: str | None = Depends(oauth2), session: Session = Depends(db)) -> User:
     unauthorized = HTTPException(status.HTTP_401_UNAUTHORIZED, "not logged in: send a bearer token",
                                  headers={"WWW-Authenticate": "Bearer"})
     if not token:
         raise unauthorized
-    row = session.scalar(select(Token).where(Token.token_hash == token_hash(token)))
-    if row is None or (row.expires_at is not None and as_utc(row.expires_at) < now()):
+    digest = token_hash(token)
+    cached = _tokens.get(digest)
+    if cached is None or time.monotonic() - cached[2] > TOKEN_CACHE_S:
+        row = session.scalar(select(Token).where(Token.token_hash == digest))
+        user = None if row is None else session.get(User, row.user_id)
+        if user is None:
+            raise unauthorized
+        session.expunge(user)
+        cached = _tokens[digest] = (user, as_utc(row.expires_at), time.monotonic())
+    user, expires_at, _ = cached
+    if expires_at is not None and expires_at < now():
+        _tokens.pop(digest, None)
         raise unauthorized
-    return session.get(User, row.user_id)
+    return user
 
 
-def admin(user: User = Depends(current_user)) -> User:
+async def admin(user: User = Depends(current_user)) -> User:
     if user.role != "admin":
         raise HTTPException(status.HTTP_403_FORBIDDEN, "only an admin may do this")
     return user
@@ -59,7 +76,7 @@ def owned_patient(session: Session, user: User, patient_id: int) -> Patient:
     return patient
 
 
-def paging(offset: int = 0, limit: int = 50) -> tuple[int, int]:
+async def paging(offset: int = 0, limit: int = 50) -> tuple[int, int]:
     if offset < 0 or not 1 <= limit <= 500:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY,
                             [{"loc": ["query", "limit" if offset >= 0 else "offset"],

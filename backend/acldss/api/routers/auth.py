@@ -31,7 +31,7 @@ def login(form: OAuth2PasswordRequestForm = Depends(), session: Session = Depend
 
 
 @router.post("/auth/api-keys", response_model=TokenOut, status_code=201)
-def create_api_key(body: ApiKeyIn, user: User = Depends(current_user), session: Session = Depends(db)):
+async def create_api_key(body: ApiKeyIn, user: User = Depends(current_user), session: Session = Depends(db)):
     """A key for scripts, shown once; it does not expire until deleted."""
     token, digest = new_token("k")
     session.add(Token(user_id=user.id, token_hash=digest, kind="api_key", name=body.name))
@@ -39,7 +39,7 @@ def create_api_key(body: ApiKeyIn, user: User = Depends(current_user), session: 
 
 
 @router.get("/users/me", response_model=UserOut)
-def me(user: User = Depends(current_user)):
+async def me(user: User = Depends(current_user)):
     return UserOut(id=user.id, username=user.username, role=user.role)
 
 

@@ -36,7 +36,7 @@ def _owned(session: Session, user: User, job_id: str) -> Job:
 
 
 @router.get("", response_model=Page[JobOut])
-def list_jobs(status_: Literal["queued", "running", "succeeded", "failed", "cancelled"] | None = None,
+async def list_jobs(status_: Literal["queued", "running", "succeeded", "failed", "cancelled"] | None = None,
               page: tuple[int, int] = Depends(paging), user: User = Depends(current_user),
               session: Session = Depends(db), status: str | None = None):
     wanted = status_ or status
@@ -55,12 +55,12 @@ def list_jobs(status_: Literal["queued", "running", "succeeded", "failed", "canc
 
 
 @router.get("/{job_id}", response_model=JobOut)
-def read_job(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+async def read_job(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
     return job_out(session, _owned(session, user, job_id))
 
 
 @router.post("/{job_id}/cancel", response_model=JobOut)
-def cancel_job(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+async def cancel_job(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
     job = _owned(session, user, job_id)
     state.request_cancel(session, job)
     session.flush()
@@ -68,7 +68,7 @@ def cancel_job(job_id: str, user: User = Depends(current_user), session: Session
 
 
 @router.get("/{job_id}/result")
-def read_result(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+async def read_result(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
     from ...db.models import Result
 
     job = _owned(session, user, job_id)

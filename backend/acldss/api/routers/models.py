@@ -23,7 +23,7 @@ def _visible(session: Session, user: User):
 
 
 @router.get("")
-def list_models(user: User = Depends(current_user), session: Session = Depends(db)):
+async def list_models(user: User = Depends(current_user), session: Session = Depends(db)):
     generic = load_model()
     items = [{"content_hash": generic.content_hash, "kind": "generic", "patient_id": None,
               "url": f"/api/v1/models/{generic.content_hash}"}]
@@ -34,7 +34,7 @@ def list_models(user: User = Depends(current_user), session: Session = Depends(d
 
 
 @router.get("/{content_hash}")
-def download_model(content_hash: str, user: User = Depends(current_user), session: Session = Depends(db)):
+async def download_model(content_hash: str, user: User = Depends(current_user), session: Session = Depends(db)):
     if content_hash == load_model().content_hash:
         return Response(DEFAULT_MODEL.read_text(), media_type=TOML)
     row = session.scalar(_visible(session, user).where(KneeModelRow.content_hash == content_hash).limit(1))

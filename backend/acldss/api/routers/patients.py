@@ -35,7 +35,7 @@ def _code_free(session: Session, user: User, code: str, except_id: int | None = 
 
 
 @router.post("", response_model=PatientOut, status_code=201)
-def create_patient(body: PatientIn, user: User = Depends(current_user), session: Session = Depends(db)):
+async def create_patient(body: PatientIn, user: User = Depends(current_user), session: Session = Depends(db)):
     _code_free(session, user, body.code)
     patient = Patient(owner_id=user.id, **_fields(body))
     session.add(patient)
@@ -45,7 +45,7 @@ def create_patient(body: PatientIn, user: User = Depends(current_user), session:
 
 
 @router.get("", response_model=Page[PatientOut])
-def list_patients(code: str | None = None, page: tuple[int, int] = Depends(paging),
+async def list_patients(code: str | None = None, page: tuple[int, int] = Depends(paging),
                   user: User = Depends(current_user), session: Session = Depends(db)):
     offset, limit = page
     query = select(Patient)
@@ -61,14 +61,14 @@ def list_patients(code: str | None = None, page: tuple[int, int] = Depends(pagin
 
 
 @router.get("/{patient_id}", response_model=PatientOut)
-def read_patient(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+async def read_patient(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
     patient = owned_patient(session, user, patient_id)
     audit(session, user, "read", "patient", patient_id, patient_id)
     return _out(patient)
 
 
 @router.put("/{patient_id}", response_model=PatientOut)
-def update_patient(patient_id: int, body: PatientIn, user: User = Depends(current_user),
+async def update_patient(patient_id: int, body: PatientIn, user: User = Depends(current_user),
                    session: Session = Depends(db)):
     patient = owned_patient(session, user, patient_id)
     _code_free(session, user, body.code, except_id=patient_id)
@@ -80,7 +80,7 @@ def update_patient(patient_id: int, body: PatientIn, user: User = Depends(curren
 
 
 @router.delete("/{patient_id}", status_code=204)
-def delete_patient(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+async def delete_patient(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
     patient = owned_patient(session, user, patient_id)
     audit(session, user, "delete", "patient", patient_id, patient_id)
     session.delete(patient)
@@ -88,7 +88,7 @@ def delete_patient(patient_id: int, user: User = Depends(current_user), session:
 
 
 @router.post("/{patient_id}/lachman-tests", response_model=LachmanTestOut, status_code=201)
-def add_lachman_test(patient_id: int, body: LachmanTest, user: User = Depends(current_user),
+async def add_lachman_test(patient_id: int, body: LachmanTest, user: User = Depends(current_user),
                      session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     row = LachmanTestRow(patient_id=patient_id, device=body.device, flexion_deg=body.flexion_deg, knee=body.knee,
@@ -104,7 +104,7 @@ def _test(row: LachmanTestRow) -> LachmanTest:
 
 
 @router.get("/{patient_id}/lachman-tests", response_model=Page[LachmanTestOut])
-def list_lachman_tests(patient_id: int, page: tuple[int, int] = Depends(paging), user: User = Depends(current_user),
+async def list_lachman_tests(patient_id: int, page: tuple[int, int] = Depends(paging), user: User = Depends(current_user),
                        session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     offset, limit = page
@@ -117,7 +117,7 @@ def list_lachman_tests(patient_id: int, page: tuple[int, int] = Depends(paging),
 
 
 @router.put("/{patient_id}/mri", response_model=MriLengths)
-def set_mri(patient_id: int, body: MriLengths, user: User = Depends(current_user), session: Session = Depends(db)):
+async def set_mri(patient_id: int, body: MriLengths, user: User = Depends(current_user), session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     row = session.get(MriRow, patient_id) or MriRow(patient_id=patient_id)
     for key, value in body.model_dump().items():
@@ -128,7 +128,7 @@ def set_mri(patient_id: int, body: MriLengths, user: User = Depends(current_user
 
 
 @router.get("/{patient_id}/mri", response_model=MriLengths)
-def read_mri(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+async def read_mri(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     row = session.get(MriRow, patient_id)
     audit(session, user, "read", "mri", patient_id, patient_id)
@@ -160,7 +160,7 @@ def _unprocessable(field: str, message: str) -> HTTPException:
 
 
 @router.post("/{patient_id}/calibrations", response_model=JobCreated, status_code=202)
-def start_calibration(patient_id: int, response: Response, body: CalibrationRequest | None = None,
+async def start_calibration(patient_id: int, response: Response, body: CalibrationRequest | None = None,
                       idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
                       session: Session = Depends(db)):
     patient = owned_patient(session, user, patient_id)
@@ -203,7 +203,7 @@ def _summaries(session, patient_id, kind) -> list[dict]:
 
 
 @router.get("/{patient_id}/calibrations")
-def list_calibrations(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+async def list_calibrations(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     audit(session, user, "read", "calibrations", None, patient_id)
     items = _summaries(session, patient_id, "calibration")
@@ -211,7 +211,7 @@ def list_calibrations(patient_id: int, user: User = Depends(current_user), sessi
 
 
 @router.get("/{patient_id}/calibrations/{job_id}")
-def read_calibration(patient_id: int, job_id: str, user: User = Depends(current_user),
+async def read_calibration(patient_id: int, job_id: str, user: User = Depends(current_user),
                      session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     audit(session, user, "read", "calibration", job_id, patient_id)
@@ -232,7 +232,7 @@ def _calibrated_models(session, patient_id, job_id) -> dict[str, KneeModelRow]:
 
 
 @router.post("/{patient_id}/plans", response_model=JobCreated, status_code=202)
-def start_plan(patient_id: int, response: Response, body: PlanRequest | None = None,
+async def start_plan(patient_id: int, response: Response, body: PlanRequest | None = None,
                idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
                session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
@@ -244,7 +244,7 @@ def start_plan(patient_id: int, response: Response, body: PlanRequest | None = N
 
 
 @router.get("/{patient_id}/plans")
-def list_plans(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+async def list_plans(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     audit(session, user, "read", "plans", None, patient_id)
     items = _summaries(session, patient_id, "plan")
@@ -252,14 +252,14 @@ def list_plans(patient_id: int, user: User = Depends(current_user), session: Ses
 
 
 @router.get("/{patient_id}/plans/{job_id}")
-def read_plan(patient_id: int, job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+async def read_plan(patient_id: int, job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     audit(session, user, "read", "plan", job_id, patient_id)
     return _result(session, patient_id, "plan", job_id)
 
 
 @router.post("/{patient_id}/simulations", response_model=JobCreated, status_code=202)
-def start_lachman(patient_id: int, response: Response, body: LachmanRequest | None = None,
+async def start_lachman(patient_id: int, response: Response, body: LachmanRequest | None = None,
                   idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
                   session: Session = Depends(db)):
     """A simulated Lachman test on the patient's calibrated knee (or its twin, or the generic knee)."""

@@ -1,0 +1,62 @@
+# acldss on several containers: PostgreSQL, Redis, the API, and workers (scale them with
+# `docker compose up --scale worker=4`). The services run the same commands the tests
+# start natively (tests/service.py): `acldss serve --workers 0` and `acldss worker`.
+x-acldss: &acldss
+  build: .
+  image: acldss
+  environment:
+    ACLDSS_DATABASE_URL: postgresql+psycopg://acldss:acldss@postgres:5432/acldss
+    ACLDSS_QUEUE_URL: redis://redis:6379/0
+    ACLDSS_SECRET_KEY: ${ACLDSS_SECRET_KEY:?set ACLDSS_SECRET_KEY to a long random string}
+    ACLDSS_DATA_DIR: /data
+  volumes:
+    - acldss-data:/data
+  depends_on:
+    postgres: {condition: service_healthy}
+    redis: {condition: service_healthy}
+
+services:
+  postgres:
+    image: postgres:15
+    environment:
+      POSTGRES_USER: acldss
+      POSTGRES_PASSWORD: acldss
+      POSTGRES_DB: acldss
+    volumes:
+      - postgres-data:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD", "pg_isready", "-U", "acldss"]
+      interval: 5s
+      retries: 12
+
+  redis:
+    image: redis:7
+    command: ["redis-server", "--save", "60", "1", "--appendonly", "yes"]
+    healthcheck:
+      test: ["CMD", "redis-cli", "ping"]
+      interval: 5s
+      retries: 12
+
+  api:
+    <<: *acldss
+    command: ["acldss", "serve", "--host", "0.0.0.0", "--port", "8000", "--workers", "0"]
+    ports:
+      - "8000:8000"
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/readyz')"]
+      interval: 10s
+      retries: 6
+
+  worker:
+    <<: *acldss
+    command: ["acldss", "worker", "--workers", "2"]
+    depends_on:  # the api applies the migrations first
+      api: {condition: service_healthy}
+    healthcheck:
+      test: ["CMD", "pgrep", "-f", "acldss worker"]
+      interval: 10s
+      retries: 3
+
+volumes:
+  acldss-data:
+  postgres-data:
