@@ -176,3 +176,15 @@ def test_search_paging_and_audit(service, clinician, patient):
         actions = set(connection.scalars(select(AuditEntry.action).where(AuditEntry.patient_id == patient["id"])))
     engine.dispose()
     assert reads >= 3 and {"create", "read", "update"} <= actions
+
+
+def test_an_api_key_works_like_a_login(service, clinician):
+    import httpx
+
+    made = clinician.post("/api/v1/auth/api-keys", json={"name": "batch script"})
+    assert made.status_code == 201
+    key = made.json()["access_token"]
+    me = httpx.get(f"{service.url}/api/v1/users/me", headers={"Authorization": f"Bearer {key}"})
+    assert me.status_code == 200 and me.json()["username"] == "dr-a"
+    wrong = httpx.post(f"{service.url}/api/v1/auth/token", data={"username": "dr-a", "password": "wrong-password"})
+    assert wrong.status_code == 401
