@@ -82,16 +82,23 @@ class Service:
         raise RuntimeError("the server did not become ready")
 
     def kill(self, process, sig=signal.SIGKILL) -> None:
+        """Signal the process's whole group (its job processes too); SIGKILL if it lingers."""
         try:
             os.killpg(process.pid, sig)
+            process.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=15)
         except ProcessLookupError:
             pass
-        process.wait(timeout=30)
+        try:
+            os.killpg(process.pid, signal.SIGKILL)  # stragglers of the group
+        except ProcessLookupError:
+            pass
 
     def stop(self) -> None:
         for process in self.processes:
-            if process.poll() is None:
-                self.kill(process, signal.SIGTERM)
+            self.kill(process, signal.SIGTERM)
 
     def user(self, username: str, role: str, password: str = "a-long-password") -> httpx.Client:
         made = self.cli("user", "create", "--username", username, "--role", role, stdin=password + "\n")

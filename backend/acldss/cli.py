@@ -248,8 +248,9 @@ def cmd_serve(args) -> int:
     env = {**os.environ, "ACLDSS_DATA_DIR": str(config.data_dir)}
     worker = None
     if args.workers > 0:
+        # in serve's process group: whatever stops serve (Ctrl-C, a signal to the group) stops it too
         worker = subprocess.Popen([sys.executable, "-m", "acldss.cli", "worker", "--workers", str(args.workers)],
-                                  env=env, start_new_session=True)
+                                  env=env)
     start_reaper_thread()
     print(f"acldss: API on http://{args.host}:{args.port}/api/v1 (OpenAPI at http://{args.host}:{args.port}/docs); "
           f"{args.workers} local worker(s); data in {config.data_dir}", flush=True)
@@ -260,9 +261,12 @@ def cmd_serve(args) -> int:
         uvicorn.run("acldss.api.app:create_app", factory=True, host=args.host, port=args.port,
                     workers=args.api_workers, log_level="warning")
     finally:
-        if worker is not None:
-            os.killpg(worker.pid, 15)
-            worker.wait(timeout=30)
+        if worker is not None and worker.poll() is None:
+            worker.terminate()
+            try:
+                worker.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                worker.kill()
     return 0
 
 
