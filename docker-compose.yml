@@ -1,6 +1,8 @@
 # acldss on several containers: PostgreSQL, Redis, the API, and workers (scale them with
 # `docker compose up --scale worker=4`). The services run the same commands the tests
 # start natively (tests/service.py): `acldss serve --workers 0` and `acldss worker`.
+# The 3D viewer has no service of its own: viser has no login, so each plan's viewer runs
+# on 127.0.0.1 inside the api service and is reached through it (/viewer/<token>/).
 x-acldss: &acldss
   build: .
   image: acldss

@@ -84,6 +84,31 @@ def test_whole_flow_from_patient_to_plan(service, clinician, patient):
     assert [c["rank"] for c in result["candidates"]] == [1, 2, 3, 4]
     assert len(result["candidates"][0]["curves"]["strain"]["graft_AM"]) == 91
     assert clinician.get(f"/api/v1/patients/{pid}/plans").json()["total"] == 1
+    check_viewer(service, clinician, pid, job["id"])
+
+
+def check_viewer(service, clinician, pid, plan_job):
+    """The plan's 3D viewer through the API: a short-lived link, the page, the scene over
+    the proxied websocket; the link is no bearer token, and a wrong one opens nothing."""
+    import httpx
+
+    from viser_client import ViserClient
+
+    opened = clinician.post(f"/api/v1/patients/{pid}/plans/{plan_job}/viewer")
+    assert opened.status_code == 201, opened.text
+    url = opened.json()["url"]
+    page = httpx.get(f"{service.url}{url}", timeout=60)
+    assert page.status_code == 200 and "<html" in page.text[:200].lower()
+    client = ViserClient(url=f"ws://127.0.0.1:{service.port}{url.rstrip('/')}")
+    try:
+        messages = client.receive()
+    finally:
+        client.close()
+    assert {"/femur", "/tibia/bone"} <= {m["name"] for m in messages if m["type"] == "MeshMessage"}
+    assert any(m["type"] == "LineSegmentsMessage" and m["name"] == "/ligaments/graft_AM" for m in messages)
+    token = url.split("/")[2]
+    assert httpx.get(f"{service.url}/api/v1/users/me", headers={"Authorization": f"Bearer {token}"}).status_code == 401
+    assert httpx.get(f"{service.url}/viewer/v_not-a-token/").status_code == 404
 
 
 def test_idempotency_key_returns_the_same_job(clinician, patient):
@@ -105,7 +130,8 @@ def test_other_clinicians_patients_stay_invisible(service, admin, clinician, pat
     pid = patient["id"]
     for method, path in (("get", f"/api/v1/patients/{pid}"), ("get", f"/api/v1/patients/{pid}/lachman-tests"),
                          ("put", f"/api/v1/patients/{pid}/mri"), ("delete", f"/api/v1/patients/{pid}"),
-                         ("post", f"/api/v1/patients/{pid}/calibrations")):
+                         ("post", f"/api/v1/patients/{pid}/calibrations"),
+                         ("post", f"/api/v1/patients/{pid}/plans/any/viewer")):
         response = getattr(other, method)(path, **({"json": {}} if method in ("put", "post") else {}))
         assert response.status_code == 404, (path, response.text)
     assert other.get("/api/v1/patients").json()["total"] == 0

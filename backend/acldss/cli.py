@@ -253,6 +253,7 @@ def cmd_serve(args) -> int:
                                   env=env)
     start_reaper_thread()
     print(f"acldss: API on http://{args.host}:{args.port}/api/v1 (OpenAPI at http://{args.host}:{args.port}/docs); "
+          f"plan viewers at http://{args.host}:{args.port}/viewer/<token>/ (POST .../plans/<job>/viewer for a link); "
           f"{args.workers} local worker(s); data in {config.data_dir}", flush=True)
     if not _has_users():
         print("no users yet: create the first admin with  acldss user create --username admin --role admin",
@@ -268,6 +269,40 @@ def cmd_serve(args) -> int:
             except subprocess.TimeoutExpired:
                 worker.kill()
     return 0
+
+
+def _read_plan(path: str) -> dict:
+    from pathlib import Path
+
+    try:
+        plan = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ValueError(f"plan: {path} not found") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"plan: {path} is not JSON ({err})") from None
+    if not isinstance(plan, dict) or "candidates" not in plan or "knees" not in plan:
+        raise ValueError(f"plan: {path} is not what `acldss plan --json` prints")
+    return plan
+
+
+def cmd_viewer(args) -> int:
+    plan = _read_plan(args.plan)
+    if args.action == "export":
+        from .viewer.export import export_html
+
+        print(f"wrote {export_html(plan, args.out)}")
+        return 0
+    import time
+
+    from .viewer.app import PlanViewer
+
+    viewer = PlanViewer(plan, host=args.host, port=args.port)
+    print(f"viewer on http://{args.host}:{viewer.port}/ (Ctrl-C to stop)", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    finally:
+        viewer.stop()
 
 
 def _print_table(points, key, key_label):
@@ -359,6 +394,14 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("--top", type=int, default=10, help="candidates to list (default 10)")
     pl.add_argument("--no-cache", action="store_true", help="recompute every candidate")
     pl.set_defaults(func=cmd_plan)
+
+    view = sub.add_parser("viewer", help="show a plan in 3D (viser), or export it as one HTML file")
+    view.add_argument("action", nargs="?", choices=["serve", "export"], default="serve")
+    view.add_argument("--plan", required=True, help="what `acldss plan --json` printed")
+    view.add_argument("--host", default="127.0.0.1", help="viser has no login: keep it on 127.0.0.1")
+    view.add_argument("--port", type=int, default=8080)
+    view.add_argument("--out", default="scene.html", help="for export: the HTML file to write")
+    view.set_defaults(func=cmd_viewer)
 
     sim = sub.add_parser("simulate", help="run a protocol").add_subparsers(dest="protocol", required=True)
     lach = sim.add_parser("lachman", help="simulated Lachman test")

@@ -43,7 +43,8 @@ async def current_user(token: str | None = Depends(oauth2), session: Session = D
     digest = token_hash(token)
     cached = _tokens.get(digest)
     if cached is None or time.monotonic() - cached[2] > TOKEN_CACHE_S:
-        row = session.scalar(select(Token).where(Token.token_hash == digest))
+        row = session.scalar(select(Token).where(Token.token_hash == digest,
+                                                 Token.kind.in_(("session", "api_key"))))
         user = None if row is None else session.get(User, row.user_id)
         if user is None:
             raise unauthorized

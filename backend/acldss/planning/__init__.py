@@ -16,6 +16,7 @@ import time
 
 from ..knee.equilibrium import ConvergenceError
 from ..knee.model import KneeModel, acl_deficient
+from ..knee.schema import dumps_spec
 from ..parallel import run_all
 from ..protocols.flexion import passive_flexion
 from ..protocols.lachman import lachman
@@ -120,7 +121,9 @@ def plan(injured: KneeModel, intact: KneeModel, options: PlanOptions | None = No
             "reference": {"lachman": {"att_89_mm": _at(reference, 89.0), "att_134_mm": _at(reference, 134.0)},
                           "curves": reference},
             "acl_deficient": {**injured_entry, "curves": deficient},
-            "options": options.model_dump(mode="json"), "candidates": entries, "failed": failed}
+            "options": options.model_dump(mode="json"), "candidates": entries, "failed": failed,
+            # the knees themselves, so that a plan file is enough to show it (the viewer)
+            "knees": {"injured": dumps_spec(injured.spec), "intact": dumps_spec(intact.spec)}}
 
 
 def knees_for(model: KneeModel, twin: KneeModel | None = None) -> tuple[KneeModel, KneeModel]:

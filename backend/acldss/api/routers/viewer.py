@@ -1,0 +1,107 @@
+"""The 3D viewer through the API: viser has no login of its own, so each plan's viewer runs
+on 127.0.0.1 inside the API process and is reached only through here, with a short-lived
+token that opens that one plan (made by a logged-in user who may see the patient)."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+from collections import OrderedDict
+from datetime import timedelta
+
+import httpx
+import websockets
+from fastapi import APIRouter, Depends, HTTPException, Response, WebSocket, WebSocketDisconnect, status
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from ...db.models import Job, Result, Token, User, as_utc, now
+from ...db.session import new_session
+from ..deps import audit, current_user, db, owned_patient
+from ..security import new_token, token_hash
+
+router = APIRouter(tags=["viewer"])
+TOKEN_MINUTES = 30
+MAX_VIEWERS = 6  # per API process; the least recently opened one stops first
+_viewers: OrderedDict[str, object] = OrderedDict()
+_lock = threading.Lock()
+
+
+@router.post("/api/v1/patients/{patient_id}/plans/{job_id}/viewer", status_code=201)
+async def open_viewer(patient_id: int, job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+    """A URL to the plan's 3D viewer, valid for 30 minutes and for this plan only."""
+    owned_patient(session, user, patient_id)
+    job = session.get(Job, job_id)
+    if job is None or job.patient_id != patient_id or job.kind != "plan" or job.status != "succeeded":
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no finished plan {job_id} for patient {patient_id}")
+    token, digest = new_token("v")
+    session.add(Token(user_id=user.id, token_hash=digest, kind="viewer", name=job_id,
+                      expires_at=now() + timedelta(minutes=TOKEN_MINUTES)))
+    audit(session, user, "read", "plan_viewer", job_id, patient_id)
+    return {"url": f"/viewer/{token}/", "expires_in_s": TOKEN_MINUTES * 60}
+
+
+def _plan_for(token: str) -> str:
+    """The plan job a viewer token opens; raises 404 for an unknown or expired token."""
+    with new_session() as session:
+        row = session.scalar(select(Token).where(Token.token_hash == token_hash(token), Token.kind == "viewer"))
+        if row is None or as_utc(row.expires_at) < now():
+            raise HTTPException(status.HTTP_404_NOT_FOUND, "this viewer link is unknown or has expired")
+        return row.name
+
+
+def _viewer_port(job_id: str) -> int:
+    from ...viewer.app import PlanViewer
+
+    with _lock:
+        viewer = _viewers.get(job_id)
+        if viewer is None:
+            with new_session() as session:
+                plan = session.scalar(select(Result.data).where(Result.job_id == job_id))
+            viewer = _viewers[job_id] = PlanViewer(plan, host="127.0.0.1", port=0)
+            while len(_viewers) > MAX_VIEWERS:
+                _viewers.popitem(last=False)[1].stop()
+        _viewers.move_to_end(job_id)
+        return viewer.port
+
+
+@router.get("/viewer/{token}/{path:path}", include_in_schema=False)
+async def viewer_page(token: str, path: str = ""):
+    job_id = await asyncio.to_thread(_plan_for, token)
+    port = await asyncio.to_thread(_viewer_port, job_id)
+    async with httpx.AsyncClient() as client:
+        upstream = await client.get(f"http://127.0.0.1:{port}/{path}")
+    return Response(upstream.content, status_code=upstream.status_code,
+                    media_type=upstream.headers.get("content-type"), headers={"Cache-Control": "no-store"})
+
+
+@router.websocket("/viewer/{token}")
+async def viewer_socket(websocket: WebSocket, token: str):
+    try:
+        job_id = await asyncio.to_thread(_plan_for, token)
+    except HTTPException:
+        await websocket.close(code=4404)
+        return
+    port = await asyncio.to_thread(_viewer_port, job_id)
+    protocols = websocket.scope.get("subprotocols") or []
+    await websocket.accept(subprotocol=protocols[0] if protocols else None)
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=protocols or None,
+                                  max_size=None) as upstream:
+        async def down():
+            async for message in upstream:
+                await (websocket.send_bytes(message) if isinstance(message, bytes) else websocket.send_text(message))
+
+        async def up():
+            try:
+                while True:
+                    message = await websocket.receive()
+                    if message["type"] == "websocket.disconnect":
+                        return
+                    await upstream.send(message.get("bytes") or message.get("text"))
+            except WebSocketDisconnect:
+                return
+
+        tasks = [asyncio.create_task(down()), asyncio.create_task(up())]
+        _, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        for task in pending:
+            task.cancel()

@@ -1,0 +1,148 @@
+"""The viser server: the knee at a flexion angle, ligaments coloured by strain, tunnel sites,
+and the controls (candidate, flexion, play, intact reference, Lachman force)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import viser
+
+from ..knee.geometry import bone_meshes, plateau_mesh
+from .scene import SCALE_MAX, SCALE_STOPS, SLACK_RGB, PlanScene, rank_rgb, strain_at
+
+FLEXION_RANGE_DEG = (0.0, 80.0)
+BONE_RGB, CARTILAGE_RGB = (230, 220, 200), (120, 170, 230)
+
+
+class PlanViewer:
+    """One viser server showing one plan.  Bind it to 127.0.0.1: viser has no login."""
+
+    def __init__(self, plan: dict, host: str = "127.0.0.1", port: int = 8080):
+        self.scene = PlanScene(plan)
+        self.server = viser.ViserServer(host=host, port=port, label="acldss plan viewer")
+        self.candidate_id = self.scene.candidates[0]["id"]  # rank 1
+        self.flexion_deg = 30.0
+        self.lock = threading.Lock()
+        self.playing = False
+        self._paths_cache: dict = {}
+        self._build()
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    def _build(self) -> None:
+        api = self.server.scene
+        api.set_up_direction("+y")
+        # the knee is a tenth of a metre: start close, looking at the joint from antero-lateral
+        self.server.initial_camera.position = (0.16, 0.02, 0.20)
+        self.server.initial_camera.look_at = (0.0, -0.03, 0.0)
+        meshes = bone_meshes(self.scene.intact.spec)
+        femur = meshes["femur"]
+        api.add_mesh_simple("/femur", femur.vertices, femur.faces, color=BONE_RGB, opacity=0.55)
+        self.tibia_frame = api.add_frame("/tibia", show_axes=False)
+        tibia = meshes["tibia"]
+        api.add_mesh_simple("/tibia/bone", tibia.vertices, tibia.faces, color=BONE_RGB, opacity=0.55)
+        for comp in self.scene.intact.spec.contact.compartments:
+            plate = plateau_mesh(comp)
+            api.add_mesh_simple(f"/tibia/cartilage_{comp.name}", plate.vertices, plate.faces, color=CARTILAGE_RGB,
+                                side="double")
+        count = len(self.scene.candidates)
+        for candidate_id, rank, site in self.scene.tibial_sites():
+            api.add_icosphere(f"/tibia/sites/{candidate_id}", radius=0.0015, color=rank_rgb(rank, count),
+                              position=tuple(site))
+            api.add_label(f"/tibia/sites/{candidate_id}/label", f"#{rank}", position=(0.0, 0.003, 0.0))
+        self.lines: dict[str, viser.LineSegmentsHandle] = {}
+        gui = self.server.gui
+        ids = [c["id"] for c in self.scene.candidates]
+        self.dropdown = gui.add_dropdown("Candidate", ids, initial_value=self.candidate_id)
+        self.slider = gui.add_slider("Flexion (deg)", *FLEXION_RANGE_DEG, step=1.0, initial_value=self.flexion_deg)
+        self.play = gui.add_button("Play flexion-extension")
+        self.intact = gui.add_checkbox("Show the intact knee", initial_value=False)
+        self.force = gui.add_slider("Lachman force (N)", 0.0, 134.0, step=1.0, initial_value=0.0)
+        self.lachman_text = gui.add_markdown("")
+        self.numbers = gui.add_markdown("")
+        self.legend = gui.add_markdown(_legend())
+        self.plot = gui.add_uplot(data=(np.zeros(2), np.zeros(2), np.zeros(2)), series=(
+            {"label": "flexion (deg)"}, {"label": "graft AM", "stroke": "red"}, {"label": "intact aACL", "stroke": "blue"}),
+            aspect=1.6)
+        self.dropdown.on_update(lambda _: self.select(self.dropdown.value))
+        self.slider.on_update(lambda _: self.pose(self.slider.value))
+        self.intact.on_update(lambda _: self.pose(self.flexion_deg))
+        self.force.on_update(lambda _: self._lachman())
+        self.play.on_click(lambda _: self._play())
+        self.select(self.candidate_id)
+
+    def select(self, candidate_id: str) -> None:
+        self.candidate_id = candidate_id
+        self.pose(self.flexion_deg)
+        self._panel()
+        self._lachman()
+
+    def pose(self, flexion_deg: float) -> None:
+        """Pose the tibia and recolour and move the ligaments for the stored state at this angle."""
+        with self.lock:
+            self.flexion_deg = float(flexion_deg)
+            shown = None if self.intact.value else self.candidate_id
+            position, wxyz = self.scene.tibia_pose(shown, self.flexion_deg)
+            segments = self.scene.segments(shown, self.flexion_deg)
+            with self.server.atomic():
+                self.tibia_frame.position, self.tibia_frame.wxyz = tuple(position), tuple(wxyz)
+                for name in list(self.lines):
+                    if name not in segments:
+                        self.lines.pop(name).remove()
+                for name, (pairs, rgb) in segments.items():
+                    colors = np.tile(np.array(rgb, dtype=np.uint8), (len(pairs), 2, 1))
+                    if name in self.lines:
+                        self.lines[name].points, self.lines[name].colors = pairs, colors
+                    else:
+                        self.lines[name] = self.server.scene.add_line_segments(
+                            f"/ligaments/{name}", pairs, colors, thickness=0.0012)
+
+    def _panel(self) -> None:
+        c = self.scene.by_id[self.candidate_id]
+        lach, gait = c["lachman"], c["activities"]["gait"]
+        self.numbers.content = (
+            f"**{c['id']}** — rank {c['rank']} of {len(self.scene.candidates)}"
+            f"{' (Pareto)' if c['pareto'] else ''}\n\n"
+            f"strain error {c['ranking_error']:.2f} · Lachman 134 N {lach['att_134_mm']:.1f} mm "
+            f"({lach['difference_from_intact_mm']:+.1f} vs intact, IKDC {lach['ikdc_grade']}) · gait peak graft strain "
+            f"{gait['peak_graft_strain'] * 100:.1f} %, slack {gait['slack_fraction'] * 100:.0f} %\n\n{c['why']}")
+        reference = self.scene.plan["reference"]["curves"]
+        angles = np.arange(0.0, 81.0, 2.0)
+        self.plot.data = (angles, np.array([strain_at(c["curves"], "graft_AM", a) for a in angles]),
+                          np.array([strain_at(reference, "aACL", a) for a in angles]))
+
+    def _lachman(self) -> None:
+        force = float(self.force.value)
+        c = self.scene.by_id[self.candidate_id]
+        curves = (self.scene.plan["reference"] if self.intact.value else c)["curves"]["lachman"]
+        translation = float(np.interp(force, curves["force_n"], curves["anterior_translation_mm"]))
+        self.lachman_text.content = (f"Lachman at {curves['flexion_deg']:g}°: {force:.0f} N gives "
+                                     f"**{translation:.1f} mm** anterior translation")
+
+    def _play(self) -> None:
+        if self.playing:
+            return
+        self.playing = True
+
+        def run():
+            try:
+                for angle in [*np.arange(80.0, -1.0, -2.0), *np.arange(0.0, 81.0, 2.0)]:
+                    self.slider.value = float(angle)  # triggers pose()
+                    time.sleep(0.04)
+            finally:
+                self.playing = False
+
+        threading.Thread(target=run, daemon=True).start()
+
+    def stop(self) -> None:
+        self.server.stop()
+
+
+def _legend() -> str:
+    stops = " → ".join(f"{s * 100:.0f} % rgb{c}" for s, c in SCALE_STOPS)
+    return (f"**Strain colour scale**: slack rgb{SLACK_RGB}; taut {stops} and above (red at ≥ {SCALE_MAX * 100:.0f} %). "
+            "Spheres: tibial tunnel sites, coloured by rank (blue best), labelled #rank.")

@@ -1,0 +1,137 @@
+"""What the viewer draws, computed from a plan result alone: poses from the stored
+flexion sweeps, ligament segments and their colours, the tibial tunnel sites."""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+
+from ..knee.kinematics import COORDINATES, tibia_pose
+from ..knee.model import KneeModel, compile_model
+from ..knee.schema import loads_spec
+from ..planning.candidates import Candidate, Pretension, RestingLength
+from ..planning.graft import graft_bundles
+from ..protocols.readout import CLINICAL_NAMES, MIRRORED
+
+MM = 1e-3
+SLACK_RGB = (150, 150, 150)
+# strain -> colour: slack grey, then green (taut) through yellow to red at 8 % and above
+SCALE_STOPS = ((0.0, (40, 170, 60)), (0.04, (240, 200, 30)), (0.08, (210, 30, 30)))
+SCALE_MAX = SCALE_STOPS[-1][0]
+
+
+def strain_rgb(strain: float) -> tuple[int, int, int]:
+    if strain <= 0.0:
+        return SLACK_RGB
+    for (s0, c0), (s1, c1) in zip(SCALE_STOPS, SCALE_STOPS[1:], strict=False):
+        if strain <= s1:
+            t = (strain - s0) / (s1 - s0)
+            return tuple(int(round(a + t * (b - a))) for a, b in zip(c0, c1, strict=True))
+    return SCALE_STOPS[-1][1]
+
+
+def rank_rgb(rank: int, count: int) -> tuple[int, int, int]:
+    """Best rank blue, worst orange."""
+    t = 0.0 if count <= 1 else (rank - 1) / (count - 1)
+    return (int(30 + 210 * t), int(120 + 20 * t), int(230 - 200 * t))
+
+
+def _q(curves: dict, flexion_deg: float, side: str) -> np.ndarray:
+    """The engine's coordinates at a flexion angle, interpolated in the stored sweep."""
+    angles = np.asarray(curves["flexion_deg"])
+    order = np.argsort(angles)
+    q = np.empty(6)
+    for i, name in enumerate(COORDINATES):
+        value = np.interp(flexion_deg, angles[order], np.asarray(curves["coordinates"][CLINICAL_NAMES[name]])[order])
+        if side == "left" and name in MIRRORED:
+            value = -value
+        q[i] = value * MM if i < 3 else np.radians(value)
+    return q
+
+
+def strain_at(curves: dict, name: str, flexion_deg: float) -> float:
+    angles = np.asarray(curves["flexion_deg"])
+    order = np.argsort(angles)
+    return float(np.interp(flexion_deg, angles[order], np.asarray(curves["strain"][name])[order]))
+
+
+def candidate_of(entry: dict) -> Candidate:
+    tension = (Pretension(pretension_n=entry["pretension_n"], fixation_flexion_deg=entry["fixation_flexion_deg"])
+               if "pretension_n" in entry else RestingLength(resting_length_change_pct=entry["resting_length_change_pct"]))
+    return Candidate(id=entry["id"], bundles="single" if entry["bundles"] == 1 else "double",
+                     tibial_offset_mm=entry["tibial_offset_mm"], femoral_offset_mm=entry["femoral_offset_mm"],
+                     tension=tension, graft=entry["graft"], stiffness_n_per_mm=entry["stiffness_n_per_mm"])
+
+
+class PlanScene:
+    """A plan result with the geometry it needs, from the knees the plan carries."""
+
+    def __init__(self, plan: dict):
+        self.plan = plan
+        self.candidates = plan["candidates"]
+        self.by_id = {c["id"]: c for c in self.candidates}
+
+    @cached_property
+    def intact(self) -> KneeModel:
+        return compile_model(loads_spec(self.plan["knees"]["intact"]))
+
+    @cached_property
+    def injured(self) -> KneeModel:
+        return compile_model(loads_spec(self.plan["knees"]["injured"]))
+
+    def _paths(self, knee_bundles) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Per bundle: femoral points (fixed) and tibial-frame points, in order along the path."""
+        out = {}
+        for b in knee_bundles:
+            femur = [np.array(b.femur_mm) * MM] + [np.array(v.point_mm) * MM for v in b.via if v.body == "femur"]
+            tibia = [np.array(v.point_mm) * MM for v in b.via if v.body == "tibia"] + [np.array(b.tibia_mm) * MM]
+            out[b.name] = (np.array(femur), np.array(tibia))
+        return out
+
+    @cached_property
+    def native_paths(self):
+        return self._paths(self.intact.spec.ligaments)
+
+    def graft_paths(self, candidate_id: str):
+        entry = self.by_id[candidate_id]
+        return {**self._paths(self.injured.spec.ligaments),
+                **self._paths(graft_bundles(self.intact, candidate_of(entry)))}
+
+    def segments(self, candidate_id: str | None, flexion_deg: float) -> dict[str, tuple[np.ndarray, tuple]]:
+        """Per bundle: its polyline as segment pairs (S,2,3) in the femur frame, and its colour.
+        ``candidate_id`` None: the intact reference."""
+        if candidate_id is None:
+            curves, paths, side = self.plan["reference"]["curves"], self.native_paths, self.intact.spec.side
+        else:
+            curves, paths = self.by_id[candidate_id]["curves"], self.graft_paths(candidate_id)
+            side = self.injured.spec.side
+        pose = tibia_pose(_q(curves, flexion_deg, side))
+        out = {}
+        for name, (femur, tibia) in paths.items():
+            points = np.vstack([femur, pose.to_femur(tibia)[0]])
+            pairs = np.stack([points[:-1], points[1:]], axis=1)
+            out[name] = (pairs, strain_rgb(strain_at(curves, name, flexion_deg)))
+        return out
+
+    def tibia_pose(self, candidate_id: str | None, flexion_deg: float) -> tuple[np.ndarray, np.ndarray]:
+        """Position and quaternion (w, x, y, z) of the tibia frame."""
+        curves = self.plan["reference"]["curves"] if candidate_id is None else self.by_id[candidate_id]["curves"]
+        side = (self.intact if candidate_id is None else self.injured).spec.side
+        pose = tibia_pose(_q(curves, flexion_deg, side))
+        return pose.p[0], _quaternion(pose.R[0])
+
+    def tibial_sites(self) -> list[tuple[str, int, np.ndarray]]:
+        """(candidate id, rank, tunnel site in the tibia frame) of each distinct site's best candidate."""
+        best: dict[tuple, dict] = {}
+        for c in self.candidates:
+            key = tuple(c["tibial_offset_mm"])
+            if key not in best or c["rank"] < best[key]["rank"]:
+                best[key] = c
+        return [(c["id"], c["rank"], np.array(graft_bundles(self.intact, candidate_of(c))[0].tibia_mm) * MM)
+                for c in best.values()]
+
+
+def _quaternion(R: np.ndarray) -> np.ndarray:
+    w = np.sqrt(max(1.0 + R[0, 0] + R[1, 1] + R[2, 2], 1e-12)) / 2.0
+    return np.array([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)])

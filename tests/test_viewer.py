@@ -1,0 +1,126 @@
+"""The 3D viewer: its scene as a client receives it over the websocket, a slider moved as a
+client moves it, and what a headless Chromium draws."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acldss.knee.model import load_model
+from acldss.planning import knees_for, plan
+from acldss.planning.candidates import PlanOptions, Pretension
+from acldss.viewer.app import PlanViewer
+from acldss.viewer.export import export_html
+from acldss.viewer.scene import strain_at, strain_rgb
+from viser_client import ViserClient
+
+ARTIFACTS = Path(__file__).parent / "artifacts"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                 "--no-first-run", "--use-gl=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"]
+
+
+@pytest.fixture(scope="module")
+def plan_result():
+    options = PlanOptions(bundles=["single", "double"], tensions=[Pretension(pretension_n=40)])
+    return plan(*knees_for(load_model()), options)
+
+
+@pytest.fixture(scope="module")
+def viewer(plan_result):
+    v = PlanViewer(plan_result, port=0)
+    yield v
+    v.stop()
+
+
+def latest(messages, kind, name):
+    found = [m for m in messages if m["type"] == kind and m.get("name") == name]
+    return found[-1] if found else None
+
+
+def merged_updates(messages, name) -> dict:
+    """A scene node's property updates, later ones over earlier ones."""
+    out = {}
+    for m in messages:
+        if m["type"] == "SceneNodeUpdateMessage" and m["name"] == name:
+            out.update(m["updates"])
+    return out
+
+
+def colors_of(message) -> np.ndarray:
+    colors = message["props"]["colors"] if "props" in message else message["updates"]["colors"]
+    return np.asarray(colors).reshape(-1, 3)
+
+
+def test_the_scene_holds_meshes_bundles_coloured_by_strain_and_sites(viewer, plan_result):
+    client = ViserClient(viewer.port)
+    try:
+        messages = client.receive()
+    finally:
+        client.close()
+    meshes = {m["name"] for m in messages if m["type"] == "MeshMessage"}
+    assert {"/femur", "/tibia/bone", "/tibia/cartilage_medial", "/tibia/cartilage_lateral"} <= meshes
+    best = plan_result["candidates"][0]
+    assert best["rank"] == 1 and viewer.candidate_id == best["id"]
+    for name in best["curves"]["strain"]:
+        line = latest(messages, "LineSegmentsMessage", f"/ligaments/{name}")
+        assert line is not None, name
+        expected = strain_rgb(strain_at(best["curves"], name, 30.0))
+        assert np.all(colors_of(line) == expected), name
+    sites = [m for m in messages if m["type"] == "IcosphereMessage" and m["name"].startswith("/tibia/sites/")]
+    assert len(sites) == len(plan_result["options"]["tibial_offsets_mm"]) == 9
+
+
+def test_a_slider_update_moves_and_recolours_the_bundles(viewer, plan_result):
+    client = ViserClient(viewer.port)
+    try:
+        messages = client.receive()
+        slider = next(m for m in messages if m["type"] == "GuiSliderMessage" and m["props"]["label"] == "Flexion (deg)")
+        client.send({"type": "GuiUpdateMessage", "uuid": slider["uuid"], "updates": {"value": 60.0}})
+        after = client.receive(quiet_s=1.5)
+    finally:
+        client.close()
+    best = plan_result["candidates"][0]
+    expected = viewer.scene.segments(best["id"], 60.0)
+    moved = 0
+    for name, (pairs, rgb) in expected.items():
+        update = merged_updates(after, f"/ligaments/{name}")
+        before = latest(messages, "LineSegmentsMessage", f"/ligaments/{name}")
+        assert "points" in update, name
+        assert np.allclose(np.asarray(update["points"]).reshape(pairs.shape), pairs, atol=1e-6)
+        # viser sends a colour only when it changed
+        colors = update.get("colors", before["props"]["colors"])
+        assert np.all(np.asarray(colors).reshape(-1, 3) == strain_rgb(strain_at(best["curves"], name, 60.0))), name
+        moved += not np.allclose(np.asarray(before["props"]["points"]).reshape(pairs.shape), pairs)
+    assert moved == len(expected)  # every bundle's tibial end moved with the knee
+    assert latest(after, "SetOrientationMessage", "/tibia") is not None
+
+
+def _screenshot(url: str, path: Path) -> np.ndarray:
+    from PIL import Image
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1024, "height": 700})
+        page.goto(url)
+        page.wait_for_selector("canvas", timeout=30000)
+        page.wait_for_timeout(5000)
+        page.screenshot(path=str(path))
+        browser.close()
+    return np.asarray(Image.open(path).convert("RGB"), dtype=float)
+
+
+def test_chromium_draws_the_viewer(viewer):
+    ARTIFACTS.mkdir(exist_ok=True)
+    pixels = _screenshot(f"http://127.0.0.1:{viewer.port}/", ARTIFACTS / "viewer.png")
+    scene = pixels[150:650, 100:650]  # the 3D view, left of the control panel, below the notice
+    assert scene.std() > 10.0  # not blank
+    shaded = np.mean(np.abs(scene - 255.0).sum(axis=2) > 30)
+    assert shaded > 0.05  # the knee fills a good part of the view
+
+
+def test_the_exported_scene_opens_offline(plan_result, tmp_path):
+    out = export_html(plan_result, tmp_path / "scene.html")
+    assert out.stat().st_size > 100_000 and "__VISER_EMBED_DATA__" in out.read_text()[:2000]
+    pixels = _screenshot(out.as_uri(), ARTIFACTS / "exported_scene.png")
+    assert pixels.std() > 10.0
