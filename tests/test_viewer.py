@@ -68,6 +68,20 @@ def test_the_scene_holds_meshes_bundles_coloured_by_strain_and_sites(viewer, pla
         assert np.all(colors_of(line) == expected), name
     sites = [m for m in messages if m["type"] == "IcosphereMessage" and m["name"].startswith("/tibia/sites/")]
     assert len(sites) == len(plan_result["options"]["tibial_offsets_mm"]) == 9
+    assert not any(m["type"] == "IcosphereMessage" and m["name"].startswith("/femur_sites/") for m in messages)
+
+
+def test_femoral_sites_are_shown_where_the_plan_varies_them(knee):
+    options = PlanOptions(bundles=["single"], tibial_offsets_mm=[[0, 0]], tensions=[Pretension(pretension_n=20)],
+                          femoral_offsets_mm=[[0, 0, 0], [0, 4, 0], [-4, 0, 0]])
+    v = PlanViewer(plan(*knees_for(knee), options), port=0)
+    try:
+        sites = v.scene.femoral_sites()
+        assert len(sites) == 3
+        native = np.array(knee.spec.ligaments[knee.bundles.names.index("aACL")].femur_mm) * 1e-3
+        assert sorted(round(float(np.linalg.norm(p - native)) * 1e3, 6) for _, _, p in sites) == [0.0, 4.0, 4.0]
+    finally:
+        v.stop()
 
 
 def test_a_slider_update_moves_and_recolours_the_bundles(viewer, plan_result):

@@ -50,10 +50,11 @@ class PlanViewer:
             api.add_mesh_simple(f"/tibia/cartilage_{comp.name}", plate.vertices, plate.faces, color=CARTILAGE_RGB,
                                 side="double")
         count = len(self.scene.candidates)
-        for candidate_id, rank, site in self.scene.tibial_sites():
-            api.add_icosphere(f"/tibia/sites/{candidate_id}", radius=0.0015, color=rank_rgb(rank, count),
-                              position=tuple(site))
-            api.add_label(f"/tibia/sites/{candidate_id}/label", f"#{rank}", position=(0.0, 0.003, 0.0))
+        for frame, sites in (("/tibia/sites", self.scene.tibial_sites()), ("/femur_sites", self.scene.femoral_sites())):
+            for candidate_id, rank, site in sites:
+                api.add_icosphere(f"{frame}/{candidate_id}", radius=0.0015, color=rank_rgb(rank, count),
+                                  position=tuple(site))
+                api.add_label(f"{frame}/{candidate_id}/label", f"#{rank}", position=(0.0, 0.003, 0.0))
         self.lines: dict[str, viser.LineSegmentsHandle] = {}
         gui = self.server.gui
         ids = [c["id"] for c in self.scene.candidates]

@@ -121,14 +121,23 @@ class PlanScene:
         pose = tibia_pose(_q(curves, flexion_deg, side))
         return pose.p[0], _quaternion(pose.R[0])
 
+    def femoral_sites(self) -> list[tuple[str, int, np.ndarray]]:
+        """As ``tibial_sites``, on the femur, where the plan varies the femoral tunnel."""
+        if len(self.plan["options"]["femoral_offsets_mm"]) < 2:
+            return []
+        return self._sites("femoral_offset_mm", lambda b: b.femur_mm)
+
     def tibial_sites(self) -> list[tuple[str, int, np.ndarray]]:
-        """(candidate id, rank, tunnel site in the tibia frame) of each distinct site's best candidate."""
+        return self._sites("tibial_offset_mm", lambda b: b.tibia_mm)
+
+    def _sites(self, key: str, point) -> list[tuple[str, int, np.ndarray]]:
+        """(candidate id, rank, tunnel site in its bone's frame) of each distinct site's best candidate."""
         best: dict[tuple, dict] = {}
         for c in self.candidates:
-            key = tuple(c["tibial_offset_mm"])
-            if key not in best or c["rank"] < best[key]["rank"]:
-                best[key] = c
-        return [(c["id"], c["rank"], np.array(graft_bundles(self.intact, candidate_of(c))[0].tibia_mm) * MM)
+            site = tuple(c[key])
+            if site not in best or c["rank"] < best[site]["rank"]:
+                best[site] = c
+        return [(c["id"], c["rank"], np.array(point(graft_bundles(self.intact, candidate_of(c))[0])) * MM)
                 for c in best.values()]
 
 
