@@ -11,6 +11,7 @@ from sqlalchemy.exc import DBAPIError, OperationalError
 
 from ..db.session import engine
 from ..jobs.queue import reachable
+from .frontend import mount as mount_frontend
 from .routers import auth, jobs, models, patients, viewer
 
 log = logging.getLogger("acldss.api")
@@ -46,4 +47,5 @@ def create_app() -> FastAPI:
         ready = all(checks.values())
         return JSONResponse({"status": "ready" if ready else "not ready", **checks}, status_code=200 if ready else 503)
 
+    mount_frontend(app)  # last: it serves / and everything no route above claims
     return app

@@ -1,0 +1,136 @@
+"""The clinician web app in a real headless Chromium against a started server with a worker:
+the whole flow from log-in to plan result, a validation message, the plots' data."""
+
+from pathlib import Path
+
+import pytest
+
+from service import Service, environment, free_port
+
+ARTIFACTS = Path(__file__).parent / "artifacts"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                 "--no-first-run", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
+TRANSLATIONS = ["0", "3.3", "7.4", "9.0", "11.8"]
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory):
+    svc = Service(environment(tmp_path_factory.mktemp("web"), "sqlite"), free_port())
+    svc.serve(workers=1)
+    svc.user("dr-web", "clinician")
+    yield svc
+    svc.stop()
+
+
+@pytest.fixture(scope="module")
+def page(service):
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1024, "height": 768})
+        yield page
+        browser.close()
+
+
+def api(page, path):
+    return page.evaluate("""async (path) => {
+        const r = await fetch(path, {headers: {Authorization: `Bearer ${sessionStorage.getItem("token")}`}});
+        return await r.json(); }""", path)
+
+
+def plot_data(page, element_id):
+    return page.evaluate("(id) => document.getElementById(id).data.map(t => ({x: t.x, y: t.y, z: t.z}))", element_id)
+
+
+def shot(page, name):
+    ARTIFACTS.mkdir(exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / f"webapp-{name}.png"), full_page=True)
+
+
+def test_from_log_in_to_plan_result(service, page):
+    page.goto(f"{service.url}/")
+    page.wait_for_selector("#login-form")
+    shot(page, "login")
+    page.fill("#login-username", "dr-web")
+    page.fill("#login-password", "a-long-password")
+    page.keyboard.press("Enter")
+    page.wait_for_selector("#patient-table")
+    page.click("#new-patient")
+    page.wait_for_selector("#patient-form")
+    page.fill("#patient-code", "WEB-001")
+    page.fill("#patient-birth_year", "1993")
+    page.select_option("#patient-sex", "male")
+    page.fill("#patient-height_m", "17.5")  # centimetres and metres mixed up
+    page.fill("#patient-mass_kg", "74")
+    page.click("#patient-form button[type=submit]")
+    page.wait_for_function("document.getElementById('patient-height_m-error').textContent.length > 0")
+    assert "less than" in page.text_content("#patient-height_m-error")
+    shot(page, "patient-form-error")
+    page.fill("#patient-height_m", "1.75")
+    page.fill("#mri-pcl_length_mm", "35")
+    page.click("#patient-form button[type=submit]")
+    page.wait_for_selector("#lachman-form")
+    pid = int(page.evaluate("location.hash").split("/")[2])
+
+    for row, value in zip(page.query_selector_all("#lachman-rows tr"), TRANSLATIONS, strict=True):
+        row.query_selector(".translation").fill(value)
+    assert plot_data(page, "lachman-entry-plot")[0]["x"] == [float(v) for v in TRANSLATIONS]  # drawn as typed
+    page.click("#save-lachman")
+    page.wait_for_selector("#lachman-saved li")
+    shot(page, "lachman")
+
+    page.fill("#calibration-starts", "2")
+    page.click("#calibrate")
+    page.wait_for_selector("#calibration-rms", timeout=180_000)
+    calibration = api(page, f"/api/v1/patients/{pid}/calibrations")["items"][0]
+    result = api(page, calibration["result_url"])
+    fit = plot_data(page, "fit-plot")
+    assert fit[0]["x"] == [p["measured_mm"] for p in result["points"]]
+    assert fit[1]["x"] == pytest.approx([p["fitted_mm"] for p in result["points"]])
+    flagged = page.query_selector_all("#parameter-table .flag")
+    assert len(flagged) == len(result["unidentifiable"])
+    shot(page, "calibration")
+
+    page.fill("#plan-tensions", "40")
+    page.click("#start-plan")
+    page.wait_for_selector("#ranking-table tbody tr", timeout=240_000)
+    plans = api(page, f"/api/v1/patients/{pid}/plans")["items"]
+    plan = api(page, plans[0]["result_url"])
+    assert len(page.query_selector_all("#ranking-table tbody tr")) == len(plan["candidates"]) == 18
+    best = plan["candidates"][0]
+    strain = plot_data(page, "strain-plot")
+    assert strain[1]["y"] == pytest.approx(best["curves"]["strain"]["graft_AM"])
+    lachman = plot_data(page, "lachman-plot")
+    assert lachman[2]["x"] == pytest.approx(best["curves"]["lachman"]["anterior_translation_mm"])
+    assert lachman[0]["x"] == pytest.approx(plan["reference"]["curves"]["lachman"]["anterior_translation_mm"])
+    heat = plot_data(page, "heatmap-plot")[0]
+    assert len(heat["z"]) == 9 and len(heat["z"][0]) == 11
+    assert best["strain_error"]["aMCL"] in [row[4] for row in heat["z"]]
+    shot(page, "plan")
+
+    page.click("#ranking-table th:nth-child(3) button")  # sort by strain error, then reverse
+    page.click("#ranking-table th:nth-child(3) button")
+    first = page.get_attribute("#ranking-table tbody tr:first-child", "data-id")
+    assert first == plan["candidates"][-1]["id"]
+    page.focus("#ranking-table tbody tr:nth-child(2)")
+    page.keyboard.press("Enter")  # choose a candidate by keyboard
+    chosen = page.get_attribute("#ranking-table tbody tr.selected", "data-id")
+    assert chosen == page.get_attribute("#ranking-table tbody tr:nth-child(2)", "data-id")
+    assert page.text_content("#candidate-why").startswith("Ranked")
+
+    page.click("#open-viewer")
+    page.wait_for_selector("#viewer-box iframe")
+    assert page.get_attribute("#viewer-box iframe", "src").startswith("/viewer/")
+    page.wait_for_timeout(3000)
+    shot(page, "plan-viewer")
+
+
+def test_patient_search_by_code(service, page):
+    page.goto(f"{service.url}/#/patients")
+    page.wait_for_selector("#patient-table")
+    page.fill("#patient-search", "NOPE")
+    page.wait_for_function("document.querySelectorAll('#patient-table tbody tr').length === 0")
+    page.fill("#patient-search", "WEB")
+    page.wait_for_function("document.querySelectorAll('#patient-table tbody tr').length === 1")
+    shot(page, "patients")
