@@ -359,8 +359,15 @@ function planSection(id) {
       if (r.status === 201) viewerBox.replaceChildren(h("iframe", { class: "viewer", src: r.data.url, title: "3D viewer of the plan" }),
         h("a", { href: r.data.url, target: "_blank", rel: "noopener" }, "open the viewer in its own tab"));
     });
+    const report = h("button", { type: "button", class: "secondary", id: "download-report" }, "Download the report (PDF)");
+    report.addEventListener("click", async () => {
+      const response = await fetch(`/api/v1/patients/${id}/report.pdf`, { headers: { Authorization: `Bearer ${sessionStorage.getItem("token")}` } });
+      if (!response.ok) return;
+      const link = h("a", { href: URL.createObjectURL(await response.blob()), download: `acldss-report-${id}.pdf` });
+      document.body.append(link); link.click(); link.remove();
+    });
     result.replaceChildren(h("h2", {}, "Ranking"), h("p", { class: "help" }, "Click a row to see it; click a heading to sort."), table, why,
-      h("div", { class: "grid-2" }, strain, lachman), heat, openViewer, viewerBox);
+      h("div", { class: "grid-2" }, strain, lachman), heat, h("div", { class: "row" }, h("div", {}, openViewer), h("div", {}, report)), viewerBox);
     choose(selected);
   }
   section.append(h("div", { class: "row" },

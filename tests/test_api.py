@@ -85,6 +85,14 @@ def test_whole_flow_from_patient_to_plan(service, clinician, patient):
     assert len(result["candidates"][0]["curves"]["strain"]["graft_AM"]) == 91
     assert clinician.get(f"/api/v1/patients/{pid}/plans").json()["total"] == 1
     check_viewer(service, clinician, pid, job["id"])
+    pdf = clinician.get(f"/api/v1/patients/{pid}/report.pdf")
+    assert pdf.status_code == 200 and pdf.headers["content-type"] == "application/pdf"
+    from io import BytesIO
+
+    from pypdf import PdfReader
+
+    text = "".join(page.extract_text() for page in PdfReader(BytesIO(pdf.content)).pages)
+    assert PATIENT["code"] in text and result["candidates"][0]["id"] in text
 
 
 def check_viewer(service, clinician, pid, plan_job):
@@ -214,3 +222,24 @@ def test_an_api_key_works_like_a_login(service, clinician):
     assert me.status_code == 200 and me.json()["username"] == "dr-a"
     wrong = httpx.post(f"{service.url}/api/v1/auth/token", data={"username": "dr-a", "password": "wrong-password"})
     assert wrong.status_code == 401
+
+
+def test_a_report_batch_spreads_over_the_queue(clinician):
+    good = {**{k: v for k, v in PATIENT.items()}, "lachman_tests": [INJURED]}
+    patients = [{**good, "code": "B-1"}, {**good, "code": "B-2", "height_m": 0.2}, {**good, "code": "B-3"}]
+    started = clinician.post("/api/v1/reports/batch", json={"patients": patients, "starts": 2,
+                                                            "options": SMALL_PLAN["options"]})
+    assert started.status_code == 202
+    url = started.json()["status_url"]
+    import time
+
+    deadline = time.monotonic() + 240
+    while not (batch := clinician.get(url).json())["done"] and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert batch["done"]
+    rows = {r["code"]: r for r in batch["rows"]}
+    assert rows["B-1"]["status"] == rows["B-3"]["status"] == "ok"
+    assert rows["B-2"]["status"] == "error" and "height_m" in rows["B-2"]["error"]
+    assert clinician.get(rows["B-1"]["pdf_url"]).content[:4] == b"%PDF"
+    summary = clinician.get(batch["summary_csv_url"]).text.splitlines()
+    assert summary[0].startswith("code,recommended_candidate") and len(summary) == 4

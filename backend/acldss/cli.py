@@ -6,6 +6,7 @@ import argparse
 import json
 import signal
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -305,6 +306,26 @@ def cmd_viewer(args) -> int:
         viewer.stop()
 
 
+def cmd_report_batch(args) -> int:
+    from .planning.candidates import PlanOptions
+    from .reports.batch import run_batch
+
+    options = PlanOptions()
+    if args.plan_options:
+        from .calibration.inputs import _read_json, _validated
+
+        options = _validated(PlanOptions, _read_json(Path(args.plan_options)), args.plan_options)
+    rows = run_batch(args.input, args.out, workers=args.workers, starts=args.starts, options=options,
+                     progress=_progress_bar)
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
+    failed = [r for r in rows if r["status"] != "ok"]
+    print(f"{len(rows) - len(failed)} of {len(rows)} reports written to {args.out} (summary.csv)")
+    for r in failed:
+        print(f"  {r['code']}: {r['error']}")
+    return 0
+
+
 def _print_table(points, key, key_label):
     names = list(points[0]["ligaments"])
     header = f"{key_label:>8s} {'ant mm':>7s} {'int deg':>8s} " + " ".join(f"{n:>13s}" for n in names)
@@ -402,6 +423,15 @@ def parser() -> argparse.ArgumentParser:
     view.add_argument("--port", type=int, default=8080)
     view.add_argument("--out", default="scene.html", help="for export: the HTML file to write")
     view.set_defaults(func=cmd_viewer)
+
+    report = sub.add_parser("report", help="patient reports").add_subparsers(dest="action", required=True)
+    batch = report.add_parser("batch", help="calibrate, plan and report every patient of a CSV or folder")
+    batch.add_argument("--input", required=True, help="patients.csv (a row per Lachman point) or a folder of JSON")
+    batch.add_argument("--out", required=True, help="folder for the PDFs, HTML and summary.csv")
+    batch.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
+    batch.add_argument("--starts", type=int, default=8, help="calibration starts per patient")
+    batch.add_argument("--plan-options", help="JSON of plan options (default: the dissertation's sweep)")
+    batch.set_defaults(func=cmd_report_batch)
 
     sim = sub.add_parser("simulate", help="run a protocol").add_subparsers(dest="protocol", required=True)
     lach = sim.add_parser("lachman", help="simulated Lachman test")

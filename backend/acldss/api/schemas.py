@@ -108,3 +108,13 @@ class TokenOut(BaseModel):
 class ApiKeyIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: Annotated[str, Field(min_length=1, max_length=64)]
+
+
+class ReportBatchRequest(BaseModel):
+    """Patients as in a batch folder's JSON files: the patient's fields, ``mri`` and
+    ``lachman_tests``.  Each one becomes its own job, so more workers finish sooner."""
+
+    model_config = ConfigDict(extra="forbid")
+    patients: Annotated[list[dict], Field(min_length=1, max_length=1000)]
+    starts: Annotated[int, Field(ge=1, le=64)] = 8
+    options: PlanOptions = Field(default_factory=PlanOptions)

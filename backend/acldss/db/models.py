@@ -112,6 +112,7 @@ class Job(Base):
     message: Mapped[str] = mapped_column(String(200), default="")
     inputs: Mapped[dict]
     idempotency_key: Mapped[str | None] = mapped_column(String(128))
+    batch_id: Mapped[str | None] = mapped_column(String(32), index=True)  # a report batch's jobs
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     max_attempts: Mapped[int] = mapped_column(Integer, default=3)
     error: Mapped[str | None] = mapped_column(Text)

@@ -81,7 +81,25 @@ def _lachman(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
     return lachman(knee, inputs["flexion_deg"], inputs["forces_n"]), []
 
 
-RUNNERS = {"calibration": _calibration, "plan": _plan, "lachman": _lachman}
+def _report(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
+    """One patient of a report batch: the summary row, and the PDF and HTML (base64)."""
+    import base64
+    import tempfile
+    from pathlib import Path
+
+    from ..reports.batch import report_one
+
+    with tempfile.TemporaryDirectory() as folder:
+        row = report_one((inputs["record"], folder, inputs["starts"], PlanOptions.model_validate(inputs["options"]),
+                          inputs["report_date"]), progress=reporter.progress, cancel=reporter.cancel)
+        files = {}
+        if row["status"] == "ok":
+            for suffix in ("pdf", "html"):
+                files[suffix] = base64.b64encode((Path(folder) / f"{row['code']}.{suffix}").read_bytes()).decode()
+    return {"summary": row, "files": files}, []
+
+
+RUNNERS = {"calibration": _calibration, "plan": _plan, "lachman": _lachman, "report": _report}
 
 
 def run_job(job_id: str) -> None:

@@ -72,8 +72,9 @@ class KneeModel:
 
     @cached_property
     def content_hash(self) -> str:
-        """Hash of the model's defining data (its spec), for caching and provenance."""
-        text = json.dumps(self.spec.model_dump(mode="json"), sort_keys=True)
+        """Hash of the model's defining data (its spec without the provenance, which records
+        when it was made, not what it is), for caching and provenance."""
+        text = json.dumps(self.spec.model_dump(mode="json", exclude={"provenance"}), sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

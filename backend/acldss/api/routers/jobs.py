@@ -14,13 +14,13 @@ from ..deps import current_user, db, paging
 from ..schemas import JobOut, Page
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
-RESULT_PATHS = {"calibration": "calibrations", "plan": "plans", "lachman": "simulations"}
+RESULT_PATHS = {"calibration": "calibrations", "plan": "plans", "lachman": "simulations", "report": None}
 
 
 def job_out(session: Session, job: Job) -> JobOut:
     result_url = None
     if job.status == "succeeded":
-        result_url = (f"/api/v1/jobs/{job.id}/result" if job.kind == "lachman" else
+        result_url = (f"/api/v1/jobs/{job.id}/result" if RESULT_PATHS[job.kind] is None or job.kind == "lachman" else
                       f"/api/v1/patients/{job.patient_id}/{RESULT_PATHS[job.kind]}/{job.id}")
     return JobOut(id=job.id, kind=job.kind, status=job.status, progress=job.progress, message=job.message,
                   queue_position=state.queue_position(session, job), attempts=job.attempts, error=job.error,

@@ -1,0 +1,127 @@
+"""Reports: one patient's PDF or HTML from its latest calibration and plan, and batches of
+patients, each patient a job on the queue."""
+
+from __future__ import annotations
+
+import base64
+import csv
+import io
+import tempfile
+import uuid
+from datetime import date
+from pathlib import Path
+
+from fastapi import APIRouter, Depends, HTTPException, Response, status
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from ...calibration.inputs import MriLengths
+from ...db.models import Job, MriRow, Result, User
+from ...jobs import state
+from ...jobs.queue import enqueue
+from ...reports.batch import SUMMARY_COLUMNS
+from ...reports.content import report_content
+from ...reports.render import write_html, write_pdf
+from ..deps import audit, current_user, db, owned_patient
+from ..schemas import JobCreated, PatientIn, ReportBatchRequest
+from .patients import _jobs_of, _latest, _test
+
+router = APIRouter(tags=["reports"])
+MEDIA = {"pdf": "application/pdf", "html": "text/html; charset=utf-8"}
+
+
+def _latest_result(session: Session, patient_id: int, kind: str) -> dict:
+    job = next((j for j in _jobs_of(session, patient_id, kind) if j.status == "succeeded"), None)
+    if job is None:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"this patient has no finished {kind} yet")
+    return session.scalar(select(Result.data).where(Result.job_id == job.id))
+
+
+@router.get("/api/v1/patients/{patient_id}/report.{fmt}")
+async def patient_report(patient_id: int, fmt: str, user: User = Depends(current_user), session: Session = Depends(db)):
+    if fmt not in MEDIA:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "reports come as .pdf or .html")
+    p = owned_patient(session, user, patient_id)
+    calibration, planned = _latest_result(session, patient_id, "calibration"), _latest_result(session, patient_id, "plan")
+    patient = PatientIn(code=p.code, birth_year=p.birth_year, sex=p.sex, height_m=p.height_m, mass_kg=p.mass_kg,
+                        injured_side=p.injured_side)
+    tests = [t for t in (_latest(session, patient_id, "injured"), _latest(session, patient_id, "contralateral")) if t]
+    mri_row = session.get(MriRow, patient_id)
+    mri = None if mri_row is None else MriLengths(**{k: getattr(mri_row, k) for k in MriLengths.model_fields})
+    content = report_content(p.code, patient, [_test(t) for t in tests], mri, calibration, planned,
+                             date.today().isoformat())
+    audit(session, user, "read", "report", fmt, patient_id)
+    with tempfile.TemporaryDirectory() as folder:
+        path = (write_pdf if fmt == "pdf" else write_html)(content, Path(folder) / f"report.{fmt}")
+        data = path.read_bytes()
+    return Response(data, media_type=MEDIA[fmt],
+                    headers={"Content-Disposition": f'attachment; filename="acldss-{p.code}.{fmt}"'})
+
+
+@router.post("/api/v1/reports/batch", response_model=JobCreated, status_code=202)
+async def start_batch(body: ReportBatchRequest, response: Response, user: User = Depends(current_user),
+                      session: Session = Depends(db)):
+    batch_id = uuid.uuid4().hex
+    today = date.today().isoformat()
+    jobs = []
+    for record in body.patients:
+        job, _ = state.create(session, "report", user.id, None, {"record": record, "starts": body.starts,
+                                                                "options": body.options.model_dump(mode="json"),
+                                                                "report_date": today})
+        job.batch_id = batch_id
+        jobs.append(job)
+    audit(session, user, "create", "report_batch", batch_id)
+    session.commit()
+    for job in jobs:
+        enqueue(job.id)
+    url = f"/api/v1/reports/batch/{batch_id}"
+    response.headers["Location"] = url
+    return JobCreated(job_id=batch_id, status_url=url)
+
+
+def _batch(session: Session, user: User, batch_id: str) -> list[Job]:
+    jobs = session.scalars(select(Job).where(Job.batch_id == batch_id).order_by(Job.created_at, Job.id)).all()
+    if not jobs or (user.role != "admin" and jobs[0].owner_id != user.id):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no report batch {batch_id}")
+    return jobs
+
+
+@router.get("/api/v1/reports/batch/{batch_id}")
+async def read_batch(batch_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+    jobs = _batch(session, user, batch_id)
+    results = {r.job_id: r.data for r in session.scalars(select(Result).where(Result.job_id.in_([j.id for j in jobs])))}
+    rows = []
+    for job in jobs:
+        code = str(job.inputs["record"].get("code", "?"))
+        row = results[job.id]["summary"] if job.id in results else {"code": code, "status": job.status,
+                                                                    "error": job.error or ""}
+        row["job_id"] = job.id
+        if job.id in results and results[job.id]["files"]:
+            row["pdf_url"] = f"/api/v1/reports/batch/{batch_id}/{job.id}.pdf"
+        rows.append(row)
+    done = sum(j.status in ("succeeded", "failed", "cancelled") for j in jobs)
+    return {"batch_id": batch_id, "patients": len(jobs), "finished": done, "done": done == len(jobs), "rows": rows,
+            "summary_csv_url": f"/api/v1/reports/batch/{batch_id}/summary.csv"}
+
+
+@router.get("/api/v1/reports/batch/{batch_id}/summary.csv")
+async def batch_summary(batch_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+    listing = await read_batch(batch_id, user, session)
+    out = io.StringIO()
+    writer = csv.DictWriter(out, SUMMARY_COLUMNS, extrasaction="ignore")
+    writer.writeheader()
+    for row in listing["rows"]:
+        writer.writerow({k: row.get(k, "") for k in SUMMARY_COLUMNS})
+    return Response(out.getvalue(), media_type="text/csv")
+
+
+@router.get("/api/v1/reports/batch/{batch_id}/{job_id}.{fmt}")
+async def batch_file(batch_id: str, job_id: str, fmt: str, user: User = Depends(current_user),
+                     session: Session = Depends(db)):
+    if fmt not in MEDIA or job_id not in {j.id for j in _batch(session, user, batch_id)}:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "no such report")
+    data = session.scalar(select(Result.data).where(Result.job_id == job_id))
+    if not data or fmt not in data["files"]:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "this patient's report was not made; see the summary")
+    audit(session, user, "read", "batch_report", job_id)
+    return Response(base64.b64decode(data["files"][fmt]), media_type=MEDIA[fmt])

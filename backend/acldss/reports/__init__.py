@@ -1,0 +1,1 @@
+"""Patient reports (PDF and HTML) and batch runs over many patients."""

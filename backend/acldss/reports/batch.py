@@ -1,0 +1,128 @@
+"""Reports for many patients: each one calibrated, planned and reported, in worker
+processes; one patient's failure is recorded in the summary and stops nothing else.
+
+Input: a CSV with one row per Lachman point and the columns ``code, birth_year, sex,
+height_m, mass_kg, injured_side, knee, device, flexion_deg, force_n,
+anterior_translation_mm`` (optional: ``acl_length_mm, pcl_length_mm, mcl_length_mm,
+lcl_length_mm``), or a folder of JSON files, one per patient: ``{"code", "birth_year",
+"sex", "height_m", "mass_kg", "injured_side", "mri": {...}, "lachman_tests": [...]}``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from datetime import date
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from ..api.schemas import PatientIn
+from ..calibration import calibrate
+from ..calibration.inputs import LachmanTest, MriLengths
+from ..knee.equilibrium import ConvergenceError
+from ..knee.model import compile_model
+from ..knee.schema import DEFAULT_MODEL, ModelFileError, load_spec
+from ..parallel import run_all
+from ..planning import plan
+from ..planning.candidates import PlanOptions
+from .content import report_content
+from .render import write_html, write_pdf
+
+CSV_REQUIRED = ("code", "birth_year", "sex", "height_m", "mass_kg", "injured_side", "knee", "device", "flexion_deg",
+                "force_n", "anterior_translation_mm")
+MRI_COLUMNS = ("acl_length_mm", "pcl_length_mm", "mcl_length_mm", "lcl_length_mm")
+SUMMARY_COLUMNS = ("code", "recommended_candidate", "laxity_difference_mm", "ikdc_grade", "fit_rms_mm", "status",
+                   "error", "pdf")
+
+
+def read_patients(source: str | Path) -> list[dict]:
+    """Raw patient records (validated per patient later, so that one bad one stops nothing)."""
+    source = Path(source)
+    if source.is_dir():
+        records = []
+        for path in sorted(source.glob("*.json")):
+            try:
+                records.append(json.loads(path.read_text()))
+            except json.JSONDecodeError as err:
+                records.append({"code": path.stem, "_error": f"{path.name}: not JSON ({err})"})
+        return records
+    if source.suffix.lower() != ".csv":
+        raise ValueError(f"input: {source} is neither a folder of JSON files nor a .csv file")
+    with source.open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        missing = [c for c in CSV_REQUIRED if c not in (reader.fieldnames or [])]
+        if missing:
+            raise ValueError(f"input: {source.name} lacks the columns {missing}")
+        rows = list(reader)
+    patients: dict[str, dict] = {}
+    for row in rows:
+        p = patients.setdefault(row["code"], {
+            "code": row["code"], **{k: row[k] for k in ("birth_year", "sex", "height_m", "mass_kg", "injured_side")},
+            "mri": {k: float(row[k]) for k in MRI_COLUMNS if row.get(k)}, "tests": {}})
+        key = (row["knee"], row["device"], row["flexion_deg"])
+        p["tests"].setdefault(key, []).append({"force_n": row["force_n"],
+                                               "anterior_translation_mm": row["anterior_translation_mm"]})
+    return [{**{k: v for k, v in p.items() if k != "tests"},
+             "lachman_tests": [{"knee": knee, "device": device, "flexion_deg": flexion, "points": points}
+                               for (knee, device, flexion), points in p.pop("tests").items()]}
+            for p in patients.values()]
+
+
+def _problems(err: Exception) -> str:
+    if isinstance(err, ValidationError):
+        return "; ".join(f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']}" for e in err.errors())
+    if isinstance(err, ModelFileError):
+        return "; ".join(err.problems)
+    return str(err)
+
+
+def report_one(task, progress=None, cancel=None) -> dict:
+    """One patient: calibrated, planned and reported into ``out_dir``; the summary row."""
+    record, out_dir, starts, options, report_date = task
+    code = str(record.get("code", "?"))
+    row = {"code": code, "status": "error"}
+    try:
+        if "_error" in record:
+            raise ValueError(record["_error"])
+        patient = PatientIn.model_validate({k: record.get(k) for k in ("code", "birth_year", "sex", "height_m",
+                                                                       "mass_kg", "injured_side")})
+        tests = [LachmanTest.model_validate(t) for t in record.get("lachman_tests", [])]
+        mri = MriLengths.model_validate(record["mri"]) if record.get("mri") else None
+        injured = next((t for t in tests if t.knee == "injured"), None)
+        if injured is None:
+            raise ValueError("lachman_tests: no test of the injured knee")
+        contralateral = next((t for t in tests if t.knee == "contralateral"), None)
+        calibration = calibrate(load_spec(DEFAULT_MODEL), patient, injured, contralateral, mri, starts=starts, workers=1,
+                                progress=None if progress is None else lambda f, m: progress(0.6 * f, m), cancel=cancel)
+        planned = plan(compile_model(calibration.injured), compile_model(calibration.intact_twin), options, workers=1,
+                       progress=None if progress is None else lambda f, m: progress(0.6 + 0.35 * f, m), cancel=cancel)
+        planned["models"] = {"injured": compile_model(calibration.injured).content_hash}
+        content = report_content(code, patient, tests, mri, calibration.summary(), planned, report_date)
+        pdf = write_pdf(content, Path(out_dir) / f"{code}.pdf")
+        write_html(content, Path(out_dir) / f"{code}.html")
+        best = planned["candidates"][0]
+        row.update(recommended_candidate=best["id"], laxity_difference_mm=round(best["lachman"]["difference_from_intact_mm"], 2),
+                   ikdc_grade=best["lachman"]["ikdc_grade"], fit_rms_mm=round(calibration.fit.rms_mm, 3),
+                   status="ok", error="", pdf=pdf.name)
+    except (ValueError, ValidationError, ModelFileError, ConvergenceError) as err:
+        row["error"] = _problems(err)
+    except Exception as err:  # noqa: BLE001 - one patient's failure must not stop the batch
+        row["error"] = f"unexpected {type(err).__name__}: {err}"
+    return row
+
+
+def run_batch(source, out_dir, workers: int | None = None, starts: int = 8, options: PlanOptions | None = None,
+              report_date: str | None = None, progress=None) -> list[dict]:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    report_date = report_date or date.today().isoformat()
+    records = read_patients(source)
+    tasks = [(r, str(out_dir), starts, options or PlanOptions(), report_date) for r in records]
+    rows = run_all(report_one, tasks, workers, progress, what="patients")
+    with (out_dir / "summary.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, SUMMARY_COLUMNS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: row.get(k, "") for k in SUMMARY_COLUMNS})
+    return rows
