@@ -293,7 +293,7 @@ def fit(problem: FitProblem, starts: int = 8, seed: int = 0, workers: int | None
         futures = [pool.submit(run_start, problem, u0) for u0 in points]
         pending = set(futures)
         while pending:
-            done, pending = wait(pending, timeout=0.2)
+            _, pending = wait(pending, timeout=0.2)
             if cancel is not None and cancel():
                 stop.set()
             if progress is not None:
