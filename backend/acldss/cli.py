@@ -253,7 +253,8 @@ def cmd_serve(args) -> int:
         worker = subprocess.Popen([sys.executable, "-m", "acldss.cli", "worker", "--workers", str(args.workers)],
                                   env=env)
     start_reaper_thread()
-    print(f"acldss: API on http://{args.host}:{args.port}/api/v1 (OpenAPI at http://{args.host}:{args.port}/docs); "
+    print(f"acldss: web app on http://{args.host}:{args.port}/, API on http://{args.host}:{args.port}/api/v1 "
+          f"(OpenAPI at http://{args.host}:{args.port}/docs); "
           f"plan viewers at http://{args.host}:{args.port}/viewer/<token>/ (POST .../plans/<job>/viewer for a link); "
           f"{args.workers} local worker(s); data in {config.data_dir}", flush=True)
     if not _has_users():
