@@ -25,7 +25,7 @@ from scipy.optimize import brentq
 
 from ..knee import equilibrium
 from ..knee.forces import evaluate
-from ..knee.model import KneeModel, with_bundles
+from ..knee.model import KneeModel, with_bundle_parameters, with_bundles
 from ..knee.schema import Bundle
 from .candidates import NATIVE_ACL_STIFFNESS_N_PER_MM, Candidate, Pretension
 
@@ -81,19 +81,36 @@ def reconstructed(injured: KneeModel, intact: KneeModel, candidate: Candidate) -
     return _pretensioned(injured, bundles, candidate.tension)
 
 
+_UNLOADED: dict[tuple[str, float], np.ndarray] = {}
+
+
+def _unloaded(injured: KneeModel, flexion: float) -> np.ndarray:
+    """The graft-free knee's unloaded pose at fixation flexion: the same for every candidate
+    of a plan, so found once per (knee, angle) in each process."""
+    key = (injured.content_hash, flexion)
+    if key not in _UNLOADED:
+        if len(_UNLOADED) > 64:
+            _UNLOADED.clear()
+        _UNLOADED[key] = equilibrium.unloaded_pose(injured, flexion)
+    return _UNLOADED[key].copy()
+
+
 def _pretensioned(injured: KneeModel, bundles: list[Bundle], tension: Pretension) -> KneeModel:
     flexion = np.radians(tension.fixation_flexion_deg)
-    q_slack = equilibrium.unloaded_pose(injured, flexion)
+    q_slack = _unloaded(injured, flexion)
     target = tension.pretension_n / len(bundles)
     state = {"q": q_slack}
+    # the graft knee compiled once; the search changes only its bundles' reference strains
+    slack = _with_strains(injured, bundles, [0.0] * len(bundles))
+    names = [b.name for b in bundles]
+    stiffness = np.array([b.stiffness_n for b in bundles])
 
     def tensions(strains) -> np.ndarray:
-        knee = _with_strains(injured, bundles, strains)
+        knee = with_bundle_parameters(slack, names, stiffness, np.asarray(strains, dtype=float))
         state["q"] = equilibrium.solve(knee, state["q"])
         return evaluate(knee, state["q"]).tensions[0, knee.n_bundles - len(bundles): knee.n_bundles]
 
     # strain at extension such that the bundle is just taut at the unloaded fixation pose
-    slack = _with_strains(injured, bundles, [0.0] * len(bundles))
     lengths = evaluate(slack, q_slack).lengths[0, slack.n_bundles - len(bundles): slack.n_bundles]
     at_extension = slack.bundles.reference_length[-len(bundles):]
     taut = at_extension / lengths - 1.0
