@@ -119,6 +119,11 @@ def test_from_log_in_to_plan_result(service, page):
     assert chosen == page.get_attribute("#ranking-table tbody tr:nth-child(2)", "data-id")
     assert page.text_content("#candidate-why").startswith("Ranked")
 
+    with page.expect_download() as download:
+        page.click("#download-report")
+    report = download.value
+    assert Path(report.path()).read_bytes()[:4] == b"%PDF" and report.suggested_filename.endswith(".pdf")
+
     page.click("#open-viewer")
     page.wait_for_selector("#viewer-box iframe")
     assert page.get_attribute("#viewer-box iframe", "src").startswith("/viewer/")
