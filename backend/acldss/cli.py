@@ -91,8 +91,6 @@ def _progress_bar(fraction: float, message: str) -> None:
 
 
 def cmd_calibrate(args) -> int:
-    from pathlib import Path
-
     from .calibration import calibrate
     from .calibration.inputs import Patient, read_lachman, read_mri, read_patient
     from .knee.schema import write_spec
@@ -142,8 +140,6 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from pathlib import Path
-
     from .knee.model import load_model
     from .planning import knees_for, plan
     from .planning.cache import ResultCache
@@ -156,9 +152,9 @@ def cmd_plan(args) -> int:
     injured, intact = knees_for(model, twin)
     options = PlanOptions()
     if args.candidates:
-        from .calibration.inputs import _read_json, _validated
+        from .calibration.inputs import read_json_as
 
-        options = _validated(PlanOptions, _read_json(Path(args.candidates)), args.candidates)
+        options = read_json_as(PlanOptions, args.candidates)
     result = plan(injured, intact, options, progress=_progress_bar, cache=None if args.no_cache else ResultCache())
     if sys.stderr.isatty():
         print(file=sys.stderr)
@@ -274,8 +270,6 @@ def cmd_serve(args) -> int:
 
 
 def _read_plan(path: str) -> dict:
-    from pathlib import Path
-
     try:
         plan = json.loads(Path(path).read_text())
     except FileNotFoundError:
@@ -313,9 +307,9 @@ def cmd_report_batch(args) -> int:
 
     options = PlanOptions()
     if args.plan_options:
-        from .calibration.inputs import _read_json, _validated
+        from .calibration.inputs import read_json_as
 
-        options = _validated(PlanOptions, _read_json(Path(args.plan_options)), args.plan_options)
+        options = read_json_as(PlanOptions, args.plan_options)
     rows = run_batch(args.input, args.out, workers=args.workers, starts=args.starts, options=options,
                      progress=_progress_bar)
     if sys.stderr.isatty():

@@ -144,9 +144,14 @@ def read_lachman(path: str | Path, knee: str = "injured") -> LachmanTest:
     return test
 
 
+def read_json_as(schema, path: str | Path):
+    """A JSON file validated against a schema; a ModelFileError names each bad field."""
+    return _validated(schema, _read_json(Path(path)), str(path))
+
+
 def read_patient(path: str | Path) -> Patient:
-    return _validated(Patient, _read_json(Path(path)), str(path))
+    return read_json_as(Patient, path)
 
 
 def read_mri(path: str | Path) -> MriLengths:
-    return _validated(MriLengths, _read_json(Path(path)), str(path))
+    return read_json_as(MriLengths, path)

@@ -11,7 +11,8 @@ import uuid
 
 from ..calibration import calibrate
 from ..calibration.inputs import LachmanTest, MriLengths, Patient
-from ..db.models import KneeModelRow
+from ..db.models import Job, KneeModelRow
+from ..db.session import new_session
 from ..knee.equilibrium import ConvergenceError
 from ..knee.model import compile_model
 from ..knee.schema import DEFAULT_MODEL, ModelFileError, dumps_spec, load_spec, loads_spec
@@ -108,9 +109,6 @@ def run_job(job_id: str) -> None:
     worker = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:6]}"
     if not state.claim(job_id, worker):
         return  # taken, cancelled, finished, or not yet due: the row says which
-    from ..db.models import Job
-    from ..db.session import new_session
-
     with new_session() as session:
         job = session.get(Job, job_id)
         kind, inputs = job.kind, job.inputs

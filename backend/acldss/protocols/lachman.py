@@ -78,18 +78,16 @@ def lachman_poses(model: KneeModel, flexion_deg: float, forces: list[float],
             q0 = None
     if q0 is None:
         q0 = equilibrium.unloaded_pose(model, np.radians(flexion_deg))
-    poses, q, previous = [], q0, 0.0
+    poses, previous = [], 0.0
     for k, force in enumerate(forces):
-        if force:
-            start = guess[1][k] if guess is not None else q
+        q = q0 if not force else None
+        if q is None and guess is not None:
             try:
-                q = equilibrium.solve(model, start, load_at(force)) if guess is not None else None
+                q = equilibrium.solve(model, guess[1][k], load_at(force))
             except ConvergenceError:
                 q = None
-            if q is None:
-                q = equilibrium.follow_load(model, poses[-1] if poses else q0, load_at, previous, force)
-        else:
-            q = q0
+        if q is None:
+            q = equilibrium.follow_load(model, poses[-1] if poses else q0, load_at, previous, force)
         poses.append(q)
         previous = force
     return q0, poses

@@ -26,7 +26,6 @@ class PlanViewer:
         self.flexion_deg = 30.0
         self.lock = threading.Lock()
         self.playing = False
-        self._paths_cache: dict = {}
         self._build()
 
     @property

@@ -71,6 +71,7 @@ class PlanScene:
         self.plan = plan
         self.candidates = plan["candidates"]
         self.by_id = {c["id"]: c for c in self.candidates}
+        self._graft_paths: dict[str, dict] = {}
 
     @cached_property
     def intact(self) -> KneeModel:
@@ -94,9 +95,11 @@ class PlanScene:
         return self._paths(self.intact.spec.ligaments)
 
     def graft_paths(self, candidate_id: str):
-        entry = self.by_id[candidate_id]
-        return {**self._paths(self.injured.spec.ligaments),
-                **self._paths(graft_bundles(self.intact, candidate_of(entry)))}
+        if candidate_id not in self._graft_paths:
+            entry = self.by_id[candidate_id]
+            self._graft_paths[candidate_id] = {**self._paths(self.injured.spec.ligaments),
+                                               **self._paths(graft_bundles(self.intact, candidate_of(entry)))}
+        return self._graft_paths[candidate_id]
 
     def segments(self, candidate_id: str | None, flexion_deg: float) -> dict[str, tuple[np.ndarray, tuple]]:
         """Per bundle: its polyline as segment pairs (S,2,3) in the femur frame, and its colour.

@@ -4,24 +4,26 @@ from __future__ import annotations
 
 from typing import Literal
 
-from fastapi import APIRouter, Depends, HTTPException, status
+from fastapi import APIRouter, Depends, HTTPException, Query, status
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from ...db.models import Job, User
+from ...db.models import Job, Result, User
 from ...jobs import state
 from ..deps import current_user, db, paging
 from ..schemas import JobOut, Page
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
-RESULT_PATHS = {"calibration": "calibrations", "plan": "plans", "lachman": "simulations", "report": None}
+# kinds whose results are read under their patient; the others at /jobs/{id}/result
+PATIENT_RESULTS = {"calibration": "calibrations", "plan": "plans"}
+Status = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
 def job_out(session: Session, job: Job) -> JobOut:
     result_url = None
     if job.status == "succeeded":
-        result_url = (f"/api/v1/jobs/{job.id}/result" if RESULT_PATHS[job.kind] is None or job.kind == "lachman" else
-                      f"/api/v1/patients/{job.patient_id}/{RESULT_PATHS[job.kind]}/{job.id}")
+        result_url = (f"/api/v1/patients/{job.patient_id}/{PATIENT_RESULTS[job.kind]}/{job.id}"
+                      if job.kind in PATIENT_RESULTS else f"/api/v1/jobs/{job.id}/result")
     return JobOut(id=job.id, kind=job.kind, status=job.status, progress=job.progress, message=job.message,
                   queue_position=state.queue_position(session, job), attempts=job.attempts, error=job.error,
                   result_url=result_url, patient_id=job.patient_id, created_at=job.created_at,
@@ -36,13 +38,9 @@ def _owned(session: Session, user: User, job_id: str) -> Job:
 
 
 @router.get("", response_model=Page[JobOut])
-async def list_jobs(status_: Literal["queued", "running", "succeeded", "failed", "cancelled"] | None = None,
-              page: tuple[int, int] = Depends(paging), user: User = Depends(current_user),
-              session: Session = Depends(db), status: str | None = None):
-    wanted = status_ or status
-    if wanted is not None and wanted not in ("queued", "running", "succeeded", "failed", "cancelled"):
-        raise HTTPException(422, [{"loc": ["query", "status"], "type": "value_error",
-                                   "msg": "status must be queued, running, succeeded, failed or cancelled"}])
+async def list_jobs(wanted: Status | None = Query(default=None, alias="status"),
+                    page: tuple[int, int] = Depends(paging), user: User = Depends(current_user),
+                    session: Session = Depends(db)):
     offset, limit = page
     query = select(Job)
     if user.role != "admin":
@@ -69,8 +67,6 @@ async def cancel_job(job_id: str, user: User = Depends(current_user), session: S
 
 @router.get("/{job_id}/result")
 async def read_result(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
-    from ...db.models import Result
-
     job = _owned(session, user, job_id)
     if job.status != "succeeded":
         raise HTTPException(status.HTTP_409_CONFLICT, f"the job is {job.status}")

@@ -46,7 +46,7 @@ async def create_patient(body: PatientIn, user: User = Depends(current_user), se
 
 @router.get("", response_model=Page[PatientOut])
 async def list_patients(code: str | None = None, page: tuple[int, int] = Depends(paging),
-                  user: User = Depends(current_user), session: Session = Depends(db)):
+                        user: User = Depends(current_user), session: Session = Depends(db)):
     offset, limit = page
     query = select(Patient)
     if user.role != "admin":
@@ -69,7 +69,7 @@ async def read_patient(patient_id: int, user: User = Depends(current_user), sess
 
 @router.put("/{patient_id}", response_model=PatientOut)
 async def update_patient(patient_id: int, body: PatientIn, user: User = Depends(current_user),
-                   session: Session = Depends(db)):
+                         session: Session = Depends(db)):
     patient = owned_patient(session, user, patient_id)
     _code_free(session, user, body.code, except_id=patient_id)
     for key, value in _fields(body).items():
@@ -89,7 +89,7 @@ async def delete_patient(patient_id: int, user: User = Depends(current_user), se
 
 @router.post("/{patient_id}/lachman-tests", response_model=LachmanTestOut, status_code=201)
 async def add_lachman_test(patient_id: int, body: LachmanTest, user: User = Depends(current_user),
-                     session: Session = Depends(db)):
+                           session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     row = LachmanTestRow(patient_id=patient_id, device=body.device, flexion_deg=body.flexion_deg, knee=body.knee,
                          date=body.date, points=[p.model_dump() for p in body.points])
@@ -105,7 +105,7 @@ def _test(row: LachmanTestRow) -> LachmanTest:
 
 @router.get("/{patient_id}/lachman-tests", response_model=Page[LachmanTestOut])
 async def list_lachman_tests(patient_id: int, page: tuple[int, int] = Depends(paging), user: User = Depends(current_user),
-                       session: Session = Depends(db)):
+                             session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     offset, limit = page
     query = select(LachmanTestRow).where(LachmanTestRow.patient_id == patient_id)
@@ -161,8 +161,8 @@ def _unprocessable(field: str, message: str) -> HTTPException:
 
 @router.post("/{patient_id}/calibrations", response_model=JobCreated, status_code=202)
 async def start_calibration(patient_id: int, response: Response, body: CalibrationRequest | None = None,
-                      idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
-                      session: Session = Depends(db)):
+                            idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
+                            session: Session = Depends(db)):
     patient = owned_patient(session, user, patient_id)
     body = body or CalibrationRequest()
     injured = _latest(session, patient_id, "injured")
@@ -196,23 +196,28 @@ def _result(session, patient_id, kind, job_id) -> dict:
     return session.scalar(select(Result.data).where(Result.job_id == job_id))
 
 
-def _summaries(session, patient_id, kind) -> list[dict]:
-    return [{"job_id": j.id, "status": j.status, "created_at": j.created_at, "finished_at": j.finished_at,
-             "result_url": f"/api/v1/patients/{patient_id}/{kind}s/{j.id}" if j.status == "succeeded" else None}
-            for j in _jobs_of(session, patient_id, kind)]
+def latest_finished(session, patient_id, kind) -> Job | None:
+    return next((j for j in _jobs_of(session, patient_id, kind) if j.status == "succeeded"), None)
+
+
+def _job_list(session, user, patient_id, kind) -> dict:
+    """A patient's jobs of one kind, newest first, in the shape of every list."""
+    owned_patient(session, user, patient_id)
+    audit(session, user, "read", f"{kind}s", None, patient_id)
+    items = [{"job_id": j.id, "status": j.status, "created_at": j.created_at, "finished_at": j.finished_at,
+              "result_url": f"/api/v1/patients/{patient_id}/{kind}s/{j.id}" if j.status == "succeeded" else None}
+             for j in _jobs_of(session, patient_id, kind)]
+    return {"items": items, "total": len(items), "offset": 0, "limit": len(items)}
 
 
 @router.get("/{patient_id}/calibrations")
 async def list_calibrations(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
-    owned_patient(session, user, patient_id)
-    audit(session, user, "read", "calibrations", None, patient_id)
-    items = _summaries(session, patient_id, "calibration")
-    return {"items": items, "total": len(items), "offset": 0, "limit": len(items)}
+    return _job_list(session, user, patient_id, "calibration")
 
 
 @router.get("/{patient_id}/calibrations/{job_id}")
 async def read_calibration(patient_id: int, job_id: str, user: User = Depends(current_user),
-                     session: Session = Depends(db)):
+                           session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     audit(session, user, "read", "calibration", job_id, patient_id)
     return _result(session, patient_id, "calibration", job_id)
@@ -220,7 +225,7 @@ async def read_calibration(patient_id: int, job_id: str, user: User = Depends(cu
 
 def _calibrated_models(session, patient_id, job_id) -> dict[str, KneeModelRow]:
     if job_id is None:
-        job = next((j for j in _jobs_of(session, patient_id, "calibration") if j.status == "succeeded"), None)
+        job = latest_finished(session, patient_id, "calibration")
         if job is None:
             raise _unprocessable("calibration_job_id", "calibrate this patient before planning")
         job_id = job.id
@@ -233,8 +238,8 @@ def _calibrated_models(session, patient_id, job_id) -> dict[str, KneeModelRow]:
 
 @router.post("/{patient_id}/plans", response_model=JobCreated, status_code=202)
 async def start_plan(patient_id: int, response: Response, body: PlanRequest | None = None,
-               idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
-               session: Session = Depends(db)):
+                     idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
+                     session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     body = body or PlanRequest()
     models = _calibrated_models(session, patient_id, body.calibration_job_id)
@@ -245,10 +250,7 @@ async def start_plan(patient_id: int, response: Response, body: PlanRequest | No
 
 @router.get("/{patient_id}/plans")
 async def list_plans(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
-    owned_patient(session, user, patient_id)
-    audit(session, user, "read", "plans", None, patient_id)
-    items = _summaries(session, patient_id, "plan")
-    return {"items": items, "total": len(items), "offset": 0, "limit": len(items)}
+    return _job_list(session, user, patient_id, "plan")
 
 
 @router.get("/{patient_id}/plans/{job_id}")
@@ -260,8 +262,8 @@ async def read_plan(patient_id: int, job_id: str, user: User = Depends(current_u
 
 @router.post("/{patient_id}/simulations", response_model=JobCreated, status_code=202)
 async def start_lachman(patient_id: int, response: Response, body: LachmanRequest | None = None,
-                  idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
-                  session: Session = Depends(db)):
+                        idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
+                        session: Session = Depends(db)):
     """A simulated Lachman test on the patient's calibrated knee (or its twin, or the generic knee)."""
     owned_patient(session, user, patient_id)
     body = body or LachmanRequest()

@@ -24,14 +24,14 @@ from ...reports.content import report_content
 from ...reports.render import write_html, write_pdf
 from ..deps import audit, current_user, db, owned_patient
 from ..schemas import JobCreated, PatientIn, ReportBatchRequest
-from .patients import _jobs_of, _latest, _test
+from .patients import _latest, _test, latest_finished
 
 router = APIRouter(tags=["reports"])
 MEDIA = {"pdf": "application/pdf", "html": "text/html; charset=utf-8"}
 
 
 def _latest_result(session: Session, patient_id: int, kind: str) -> dict:
-    job = next((j for j in _jobs_of(session, patient_id, kind) if j.status == "succeeded"), None)
+    job = latest_finished(session, patient_id, kind)
     if job is None:
         raise HTTPException(status.HTTP_409_CONFLICT, f"this patient has no finished {kind} yet")
     return session.scalar(select(Result.data).where(Result.job_id == job.id))
