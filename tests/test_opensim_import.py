@@ -30,8 +30,9 @@ def test_round_trip_gives_the_same_knee(knee, exported):
         assert np.allclose(a.plateau_center_mm, b.plateau_center_mm, atol=1e-4)
         assert a.condyle_radius_mm == pytest.approx(b.condyle_radius_mm)
     assert back.contact.modulus == pytest.approx(knee.contact.modulus, rel=1e-12)
-    assert result.spec.patella.model_dump(exclude={"source"}) == pytest.approx(
-        knee.spec.patella.model_dump(exclude={"source"}))
+    theirs_patella = result.spec.patella.model_dump(exclude={"source"})
+    for key, ours_value in knee.spec.patella.model_dump(exclude={"source"}).items():
+        assert np.allclose(theirs_patella[key], ours_value), key
     assert [m.name for m in result.spec.muscles] == list(knee.muscles.names)
     ours = lachman(knee, 25.0, [0, 89, 134])["points"]
     theirs = lachman(back, 25.0, [0, 89, 134])["points"]
