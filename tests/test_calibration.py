@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from acldss.calibration import calibrate
-from acldss.calibration.fit import STIFFNESS_FACTORS, STRAIN_RANGE, CalibrationCancelled, FitProblem, fit
+from acldss.calibration.fit import (
+    STIFFNESS_FACTORS,
+    STRAIN_RANGE,
+    CalibrationCancelled,
+    FitProblem,
+    LaxityOutOfRange,
+    fit,
+)
 from acldss.calibration.inputs import LachmanTest, Patient
 from acldss.knee.model import acl_deficient, with_bundle_parameters
 from acldss.knee.schema import load_spec
@@ -115,3 +122,30 @@ def test_a_cancelled_fit_stops_and_says_so(acl_deficient_knee):
         fit(FitProblem(acl_deficient_knee, acl_deficient_knee.bundles.names, 25.0, FORCES, measured), starts=8,
             cancel=cancel)
     assert time.perf_counter() - started < 5.0  # well before 8 starts could finish
+
+
+def test_laxity_beyond_the_model_is_refused_not_reported(knee, tmp_path):
+    points = [{"force_n": f, "anterior_translation_mm": 30.0 * f / 134.0} for f in (0.0, 67.0, 89.0, 134.0)]
+    with pytest.raises(LaxityOutOfRange, match=r"laxity outside the model's range \(fit RMS [0-9.]+ mm; "
+                                               r"the knee reaches at most [0-9.]+ mm at 134 N\)"):
+        calibrate(knee.spec, Patient(height_m=1.78, mass_kg=78.3, side="right"), LachmanTest(points=points), starts=2)
+    csv = tmp_path / "lax.csv"
+    csv.write_text("force_n,anterior_translation_mm\n" + "".join(f"{p['force_n']},{p['anterior_translation_mm']}\n"
+                                                                 for p in points))
+    out = subprocess.run([sys.executable, "-m", "acldss.cli", "calibrate", "--lachman", str(csv), "--starts", "2"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 3 and out.stderr.startswith("error: laxity outside the model's range (fit RMS")
+
+
+def test_without_a_contralateral_test_the_twin_keeps_the_generic_secondary_restraints(knee):
+    _, injured = synthetic(acl_deficient(knee), 2)
+    test = LachmanTest(points=[{"force_n": f, "anterior_translation_mm": x} for f, x in zip(FORCES, injured,
+                                                                                             strict=True)])
+    result = calibrate(knee.spec, Patient(height_m=1.78, mass_kg=78.3, side="right"), test, starts=2)
+    generic = {b.name: b for b in knee.spec.ligaments}
+    fitted = {b.name: b for b in result.injured.ligaments}
+    twin = {b.name: b for b in result.intact_twin.ligaments}
+    assert any(fitted[n].stiffness_n != pytest.approx(generic[n].stiffness_n) for n in fitted)
+    for name, bundle in twin.items():
+        assert bundle.stiffness_n == pytest.approx(generic[name].stiffness_n)
+        assert bundle.reference_strain == pytest.approx(generic[name].reference_strain)

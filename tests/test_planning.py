@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from acldss.knee.model import with_bundle_parameters
 from acldss.planning import knees_for, plan, simulate
 from acldss.planning.candidates import PlanOptions, Pretension, RestingLength, octagon_offsets
 from acldss.planning.score import ikdc_grade, pareto, strain_error
@@ -128,3 +129,15 @@ def test_a_cancelled_plan_stops_and_says_so(knees):
 
     with pytest.raises(Cancelled, match="unfinished"):
         plan(*knees, PlanOptions(), cancel=lambda: True)
+
+
+def test_a_candidate_that_cannot_be_tensioned_fails_alone_and_says_why(knees):
+    injured, intact = knees
+    names = injured.bundles.names
+    lax = with_bundle_parameters(injured, names, 0.5 * injured.bundles.stiffness, injured.reference_strain - 0.1)
+    options = PlanOptions(bundles=["single"], tibial_offsets_mm=[[0.0, 0.0]],
+                          tensions=[Pretension(pretension_n=400, fixation_flexion_deg=90), Pretension(pretension_n=20)])
+    result = plan(lax, intact, options, workers=1)
+    assert [f["id"] for f in result["failed"]] == ["sb-t0-p400-bptb"]
+    assert "the graft cannot reach 400 N" in result["failed"][0]["error"]
+    assert [e["id"] for e in result["candidates"]] == ["sb-t0-p20-bptb"]

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .calibration.fit import LaxityOutOfRange
 from .knee.equilibrium import ConvergenceError
 from .knee.geometry import bone_meshes, plateau_mesh
 from .knee.model import acl_deficient, compile_model
@@ -458,6 +459,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except LaxityOutOfRange as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 3
     except ConvergenceError as err:
         print(f"error: simulation did not converge: {err}", file=sys.stderr)
         return 3

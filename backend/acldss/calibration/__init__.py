@@ -36,7 +36,8 @@ class Calibration:
         out["dynamic_check"] = self.dynamic_check
         out["intact_twin"] = (_fit_summary(self.twin_fit) if self.twin_fit is not None else
                               {"fitted": False, "acl": "native: personalised generic ACL (Table 3.2 stiffness "
-                                                       "and reference strain; MRI length where given)"})
+                                                       "and reference strain; MRI length where given)",
+                               "secondary_restraints": "personalised generic (no contralateral test)"})
         return out
 
 
@@ -106,14 +107,20 @@ def calibrate(generic: KneeSpec, patient: Patient, injured: LachmanTest, contral
 
     result = fit(_problem(deficient, deficient.bundles.names, injured, time_limit_s=time_limit_s), starts, seed,
                  workers, scaled(0.0, share), cancel)
+    result.check_in_range()
     fitted = result.fitted_knee()
     check = _dynamic_check(fitted, injured, result.fitted_mm)
-    k, strain = result.problem.parameters(result.best.u)
-    twin = with_bundle_parameters(personal, result.problem.bundles, k, strain)
-    twin_result = None
+    # The intact twin: with a contralateral test, the patient's own knee (fitted secondary
+    # restraints) with its ACL fitted to that test; without one, the personalised generic
+    # knee, since a lax injured knee's fitted secondary restraints (stretched after the
+    # injury) would make the reference lax too.
+    twin, twin_result = personal, None
     if contralateral is not None:
-        twin_result = fit(_problem(twin, ACL, contralateral, time_limit_s=time_limit_s), starts, seed, workers,
+        k, strain = result.problem.parameters(result.best.u)
+        own = with_bundle_parameters(personal, result.problem.bundles, k, strain)
+        twin_result = fit(_problem(own, ACL, contralateral, time_limit_s=time_limit_s), starts, seed, workers,
                           scaled(share, 1.0 - share), cancel)
+        twin_result.check_in_range()
         twin = twin_result.fitted_knee()
     digest = inputs_hash(patient, mri, injured, contralateral)
     injured_spec = _with_provenance(fitted.spec, generic, digest, result, "calibrated, ACL-deficient")

@@ -56,8 +56,17 @@ TOLERANCE_K = np.log(1.15) / np.log(STIFFNESS_FACTORS[1] / STIFFNESS_FACTORS[0])
 TOLERANCE_STRAIN = 0.15
 
 
+MAX_RMS_MM = 0.5  # a fit worse than this does not represent the patient (the arthrometer's noise is ~0.3 mm)
+ON_BOUND_U = 1e-3  # a search coordinate this close to its bound: the data asked for more than the range
+RANGE_FORCE_N = 134.0  # the laxity range is stated at the KT-1000's maximum manual force
+
+
 class CalibrationCancelled(Cancelled):
     """The fit was cancelled between model evaluations."""
+
+
+class LaxityOutOfRange(ConvergenceError):
+    """The knee model cannot represent the measured laxity: the fit is refused, not reported."""
 
 
 @dataclass(frozen=True)
@@ -272,6 +281,38 @@ class FitResult:
 
     def fitted_knee(self) -> KneeModel:
         return self.problem.knee(self.best.u)
+
+    @property
+    def on_bound(self) -> list[str]:
+        p = self.problem
+        names = [f"{b}.stiffness_n" for b in p.bundles] + [f"{b}.reference_strain" for b in p.bundles]
+        u = self.best.u
+        return [name for name, x in zip(names, u, strict=True) if x < ON_BOUND_U or x > 1.0 - ON_BOUND_U]
+
+    def check_in_range(self) -> None:
+        """Raise LaxityOutOfRange unless the fit represents the measured curve: RMS within
+        MAX_RMS_MM and no parameter on its bound.  The message gives the model's reach at
+        134 N from the laxest (or, for a knee stiffer than the model, the stiffest) corner
+        of the search box, so a surgeon reads how far outside the patient lies."""
+        bound = self.on_bound
+        if self.rms_mm <= MAX_RMS_MM and not bound:
+            return
+        lax = float(np.mean(np.array(self.problem.measured_mm) - self.fitted_mm)) >= 0.0
+        corner = np.zeros(self.problem.n_parameters) if lax else np.ones(self.problem.n_parameters)
+        reach = _translation_at(self.problem.knee(corner), self.problem.flexion_deg, RANGE_FORCE_N)
+        where = "at most" if lax else "at least"
+        said = "cannot be simulated" if reach is None else f"{where} {reach:.1f} mm"
+        raise LaxityOutOfRange(f"laxity outside the model's range (fit RMS {self.rms_mm:.2f} mm; the knee reaches "
+                               f"{said} at {RANGE_FORCE_N:g} N)"
+                               + (f"; on the search bound: {', '.join(bound)}" if bound else ""))
+
+
+def _translation_at(knee: KneeModel, flexion_deg: float, force_n: float) -> float | None:
+    try:
+        q0, poses = lachman_poses(knee, flexion_deg, [0.0, force_n], None)
+    except ConvergenceError:
+        return None
+    return float(anterior_translation_mm(knee, q0, poses[-1]))
 
 
 def fit(problem: FitProblem, starts: int = 8, seed: int = 0, workers: int | None = None, progress=None,

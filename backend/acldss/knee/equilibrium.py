@@ -104,11 +104,28 @@ def follow_flexion(model: KneeModel, q_from, flexion: float) -> np.ndarray:
     return q
 
 
+def flex_to(model: KneeModel, q_from, start: float, stop: float, min_step: float = np.radians(0.1),
+            load: ExternalLoad | None = None) -> np.ndarray:
+    """Equilibrium at flexion ``stop`` (rad) reached from the one at ``start`` (``q_from``):
+    one step if it converges, else by halving the flexion increment down to ``min_step``,
+    so that a stretch where the pose changes fast (a graft or ligament going taut) is
+    followed rather than jumped."""
+    try:
+        return solve(model, follow_flexion(model, q_from, stop), load)
+    except ConvergenceError:
+        if abs(stop - start) <= min_step:
+            raise
+    middle = 0.5 * (start + stop)
+    q = flex_to(model, q_from, start, middle, min_step, load)
+    return flex_to(model, q, middle, stop, min_step, load)
+
+
 def unloaded_pose(model: KneeModel, flexion: float, max_step: float = np.radians(10.0)) -> np.ndarray:
     """Equilibrium without external load at ``flexion`` (rad), reached from full extension
     by continuation in flexion."""
     q = solve(model, np.zeros(6))
     steps = max(1, int(np.ceil(abs(flexion) / max_step)))
-    for angle in np.linspace(0.0, flexion, steps + 1)[1:]:
-        q = solve(model, follow_flexion(model, q, angle))
+    angles = np.linspace(0.0, flexion, steps + 1)
+    for start, stop in zip(angles[:-1], angles[1:], strict=True):
+        q = flex_to(model, q, start, stop)
     return q

@@ -25,6 +25,8 @@ ROTATIONS = ("flexion", "adduction", "internal_rotation")
 TRANSLATIONS = ("anterior", "superior", "lateral")
 
 
+MAX_REFERENCE_STRAIN = 0.5  # a bundle 50 % beyond its zero-load length at extension is no ligament
+
 class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -104,7 +106,7 @@ class Bundle(Strict):
     tibia_mm: Vec3
     via: list[PathPoint] = Field(default_factory=list, description="from the femur towards the tibia")
     stiffness_n: Positive = Field(description="force per unit strain (k of eq. 3.1)")
-    reference_strain: Annotated[float, Field(ge=-0.5, le=0.5)]
+    reference_strain: Annotated[float, Field(ge=-MAX_REFERENCE_STRAIN, le=MAX_REFERENCE_STRAIN)]
     reference_length_mm: Positive | None = Field(
         default=None, description="length at the reference pose; default: the path's length there"
     )

@@ -58,6 +58,8 @@ def _simulate_candidate(task) -> dict:
         curves = simulate(reconstructed(injured, intact, candidate), flexion)
     except ConvergenceError as err:
         return {"error": f"did not converge: {err}"}  # said, not cached, never scored
+    except Exception as err:  # noqa: BLE001 - one candidate never ends the plan; the reason is kept
+        return {"error": f"could not be simulated ({type(err).__name__}: {err})"}
     if cache is not None:
         cache.put(key, curves)
     return curves

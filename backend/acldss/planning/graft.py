@@ -26,7 +26,7 @@ from scipy.optimize import brentq
 from ..knee import equilibrium
 from ..knee.forces import evaluate
 from ..knee.model import KneeModel, with_bundle_parameters, with_bundles
-from ..knee.schema import Bundle
+from ..knee.schema import MAX_REFERENCE_STRAIN, Bundle
 from .candidates import NATIVE_ACL_STIFFNESS_N_PER_MM, Candidate, Pretension
 
 GRAFT_NAMES = {"single": ("graft_AM",), "double": ("graft_AM", "graft_PL")}
@@ -95,6 +95,33 @@ def _unloaded(injured: KneeModel, flexion: float) -> np.ndarray:
     return _UNLOADED[key].copy()
 
 
+BRACKET_STRAIN = 0.05  # first bracket above the just-taut strain; doubled while the tension falls short
+
+
+def _root_above(miss, taut: float, tension: Pretension) -> float:
+    """The strain at which ``miss`` (tension minus target) crosses zero, searched upward
+    from just-taut in a bracket that doubles until the sign changes.  A tension that the
+    knee cannot hold (it yields, or its pose is lost, before the graft carries the target)
+    is a ConvergenceError in a surgeon's words.  The search stops at the model file's
+    largest reference strain."""
+    low, step = taut - 0.01, BRACKET_STRAIN
+    try:
+        if miss(low) >= 0.0:
+            return low
+        while low < MAX_REFERENCE_STRAIN:
+            high = min(taut + step, MAX_REFERENCE_STRAIN)
+            if miss(high) > 0.0:
+                return brentq(miss, low, high, xtol=1e-8)
+            low, step = high, 2.0 * step
+    except equilibrium.ConvergenceError as err:
+        raise equilibrium.ConvergenceError(
+            f"the graft cannot reach {tension.pretension_n:g} N: the knee has no stable pose at "
+            f"{tension.fixation_flexion_deg:g} deg fixation under that tension ({err})") from err
+    raise equilibrium.ConvergenceError(
+        f"the graft cannot reach {tension.pretension_n:g} N: the knee yields at "
+        f"{tension.fixation_flexion_deg:g} deg fixation before the graft carries it")
+
+
 def _pretensioned(injured: KneeModel, bundles: list[Bundle], tension: Pretension) -> KneeModel:
     flexion = np.radians(tension.fixation_flexion_deg)
     q_slack = _unloaded(injured, flexion)
@@ -126,7 +153,7 @@ def _pretensioned(injured: KneeModel, bundles: list[Bundle], tension: Pretension
                 trial[i] = s
                 return tensions(trial)[i] - target
 
-            strains[i] = brentq(own, taut[i] - 0.05, taut[i] + 0.25, xtol=1e-8)
+            strains[i] = _root_above(own, taut[i], tension)
     for _ in range(NEWTON_STEPS):
         miss = tensions(strains) - target
         if np.max(np.abs(miss)) <= TENSION_TOLERANCE_N:

@@ -22,9 +22,10 @@ def passive_flexion(model: KneeModel, start_deg: float = 80.0, stop_deg: float =
     count = int(round(abs(stop_deg - start_deg) / step_deg)) + 1
     angles = np.linspace(start_deg, stop_deg, count)
     q = equilibrium.unloaded_pose(model, np.radians(angles[0]))
-    points = []
+    points, previous = [], angles[0]
     for angle in angles:
-        q = equilibrium.solve(model, equilibrium.follow_flexion(model, q, np.radians(angle)))
+        q = equilibrium.flex_to(model, q, np.radians(previous), np.radians(angle))
+        previous = angle
         state = knee_state(model, q)
         coords = state["coordinates"]
         points.append({"flexion_deg": float(angle),
