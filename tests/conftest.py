@@ -3,7 +3,7 @@ from pathlib import Path
 import pytest
 
 from acldss.knee.model import acl_deficient, load_model, with_spec
-from acldss.knee.schema import Gravity
+from acldss.knee.schema import ANATOMIC_MODEL, Gravity
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 
@@ -24,6 +24,17 @@ def hanging_knee(knee):
 @pytest.fixture(scope="session")
 def acl_deficient_knee(knee):
     return acl_deficient(knee)
+
+
+@pytest.fixture(scope="session")
+def anatomic_knee():
+    """The candidate successor of the generic knee (models/knee/anatomic.toml)."""
+    return load_model(ANATOMIC_MODEL)
+
+
+@pytest.fixture(scope="session")
+def anatomic_acl_deficient_knee(anatomic_knee):
+    return acl_deficient(anatomic_knee)
 
 
 @pytest.fixture(scope="session")

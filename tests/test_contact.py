@@ -19,7 +19,8 @@ def flat_plate(nonlinear: bool) -> ContactSurface:
     return ContactSurface(
         centroids=plate.triangles_center, areas=plate.area_faces, compartment=np.zeros(len(plate.faces), int),
         sphere_centers=np.array([[0.0, R, 0.0]]), sphere_radii=np.array([R]), modulus=K, thickness=H,
-        nonlinear=nonlinear, dissipation=0.0)
+        nonlinear=nonlinear, dissipation=0.0, face_modulus=np.full(len(plate.faces), K),
+        face_thickness=np.full(len(plate.faces), H))
 
 
 def press(surface, depth):

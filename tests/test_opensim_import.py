@@ -109,3 +109,21 @@ def test_cli_import_writes_a_model_file_the_engine_loads(exported, tmp_path):
     bad = subprocess.run([sys.executable, "-m", "acldss.cli", "model", "import-osim", str(tmp_path / "none.osim"),
                           "--out", str(tmp_path / "x.toml")], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "cannot read" in bad.stderr and not (tmp_path / "x.toml").exists()
+
+
+def test_the_anatomic_knees_wraps_meniscus_and_facet_come_back(anatomic_knee, tmp_path):
+    result = import_osim(export_osim(anatomic_knee, tmp_path / "knee.osim")[0])
+    medial, back_medial = anatomic_knee.spec.contact.compartments[0], result.spec.contact.compartments[0]
+    assert back_medial.extension_facet.radius_mm == pytest.approx(medial.extension_facet.radius_mm)
+    assert np.allclose(back_medial.extension_facet.center_mm, medial.extension_facet.center_mm)
+    for key in ("arc_deg", "width_mm", "inner_height_mm", "rim_height_mm", "youngs_modulus_mpa"):
+        assert getattr(back_medial.meniscus, key) == pytest.approx(getattr(medial.meniscus, key), abs=1e-3), key
+    assert (back_medial.meniscus.radial_divisions, back_medial.meniscus.arc_divisions) == (
+        medial.meniscus.radial_divisions, medial.meniscus.arc_divisions)
+    wraps = {m.name: m.wrap for m in result.spec.muscles if m.wrap is not None}
+    assert wraps.keys() == {"medial_hamstrings", "lateral_hamstrings"}
+    back = compile_model(result.spec)
+    ours = lachman(anatomic_knee, 25.0, [0, 89, 134])["points"]
+    theirs = lachman(back, 25.0, [0, 89, 134])["points"]
+    for a, b in zip(ours, theirs, strict=True):
+        assert a["anterior_translation_mm"] == pytest.approx(b["anterior_translation_mm"], abs=1e-2)

@@ -12,7 +12,14 @@ from acldss.protocols.lachman import lachman
 REFERENCE = dict(height_m=1.78, mass_kg=78.3)
 
 
-def test_a_left_knee_is_the_mirror_image_of_the_right(knee):
+@pytest.fixture(params=["knee", "anatomic_knee"])
+def either_knee(request):
+    """The generic knee, and the anatomic knee with its wraps, meniscal horn and facet."""
+    return request.getfixturevalue(request.param)
+
+
+def test_a_left_knee_is_the_mirror_image_of_the_right(either_knee):
+    knee = either_knee
     right = compile_model(personalise(knee.spec, Patient(**REFERENCE, side="right")))
     left = compile_model(personalise(knee.spec, Patient(**REFERENCE, side="left")))
     assert left.spec.ligaments[0].femur_mm[2] == -right.spec.ligaments[0].femur_mm[2] != 0
@@ -26,7 +33,8 @@ def test_a_left_knee_is_the_mirror_image_of_the_right(knee):
         assert a["ligaments"]["LCL"]["strain"] == pytest.approx(b["ligaments"]["LCL"]["strain"], abs=1e-9)
 
 
-def test_scaling_is_a_similarity_solution(knee):
+def test_scaling_is_a_similarity_solution(either_knee):
+    knee = either_knee
     # lengths x s, forces x s^2 (stiffness, muscle force, contact area): the scaled knee under
     # s^2 times the load moves exactly s times as far
     s = 1.62 / 1.78

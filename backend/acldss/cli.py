@@ -335,11 +335,13 @@ def _print_table(points, key, key_label):
 def cmd_simulate_lachman(args) -> int:
     from .protocols.lachman import lachman
 
-    result = lachman(_model(args), args.flexion, args.forces, args.solver)
+    result = lachman(_model(args), args.flexion, args.forces, args.solver, tone=args.tone)
+    result["tone"] = args.tone
     if args.json:
         print(json.dumps(result, indent=1))
     else:
-        print(f"Lachman at {args.flexion:g} deg flexion, {args.solver} solver, {result['elapsed_s'] * 1e3:.1f} ms")
+        print(f"Lachman at {args.flexion:g} deg flexion, {args.solver} solver, {args.tone} patient, "
+              f"{result['elapsed_s'] * 1e3:.1f} ms")
         _print_table(result["points"], "force_n", "force N")
     return 0
 
@@ -434,6 +436,8 @@ def parser() -> argparse.ArgumentParser:
     lach.add_argument("--flexion", type=float, default=25.0, help="knee flexion in degrees (default 25)")
     lach.add_argument("--forces", type=_floats, default=[0, 30, 67, 89, 100, 134], help="load levels in N")
     lach.add_argument("--solver", choices=["static", "dynamic"], default="static")
+    lach.add_argument("--tone", choices=["relaxed", "guarding"], default="relaxed",
+                      help="muscle tone: the model's relaxed tone, or hamstrings guarding at 10 %% of maximum")
     lach.set_defaults(func=cmd_simulate_lachman)
     flex = sim.add_parser("flexion", help="passive flexion-extension")
     flex.add_argument("--start", type=float, default=80.0, help="degrees (default 80)")

@@ -2,9 +2,11 @@
 
 Each parameter is searched in the unit interval: stiffness log-uniformly over 0.5-2 x its
 value in the personalised knee (Table 3.2, scaled), reference strain linearly over
--0.25...0.10.  nlopt's BOBYQA minimises eq. 3.7, the sum of squared differences between
-the simulated (quasi-static) and measured anterior translations, from the starting knee
-and from scrambled-Sobol points, each start in its own process.  A simulation that does
+-0.40...0.15 (a box that holds every bundle of the generic knee, whose strains run from
+-0.25 to +0.06, with room on both sides).  nlopt's BOBYQA minimises eq. 3.7, the sum of
+squared differences between the simulated (quasi-static) and measured anterior
+translations, from the starting knee and from scrambled-Sobol points, each start in its
+own process.  A simulation that does
 not converge scores a penalty and the search moves away from it.
 
 Prior: a Lachman curve at one flexion angle cannot tell the bundles apart (many
@@ -43,7 +45,7 @@ from ..knee.model import KneeModel, with_bundle_parameters
 from ..parallel import Cancelled, process_context
 from ..protocols.lachman import anterior_translation_mm, lachman_poses
 
-STRAIN_RANGE = (-0.25, 0.10)
+STRAIN_RANGE = (-0.40, 0.15)
 STIFFNESS_FACTORS = (0.5, 2.0)
 PENALTY_MM = 40.0  # a non-converged level counts as missing the reading by the whole scale
 NEAR_OPTIMAL = 1.10
@@ -223,11 +225,13 @@ class FitResult:
     def __post_init__(self):
         finished = [s for s in self.starts if np.isfinite(s.objective)]
         if not finished:
-            raise ConvergenceError("calibration: no start produced a converged simulation")
+            raise LaxityOutOfRange("laxity outside the model's range (no start of the fit gave a knee that holds "
+                                   "this curve)")
         self.best = min(finished, key=lambda s: s.objective)
         curve = CurveSimulator(self.problem)(self.best.u)
         if curve is None:
-            raise ConvergenceError("calibration: the best parameters do not give a converged simulation")
+            raise LaxityOutOfRange("laxity outside the model's range (the best fit's knee gives way: it has no "
+                                   "stable pose along this curve)")
         self.fitted_mm = curve
 
     @property
@@ -292,14 +296,14 @@ class FitResult:
     def check_in_range(self) -> None:
         """Raise LaxityOutOfRange unless the fit represents the measured curve: RMS within
         MAX_RMS_MM and no parameter on its bound.  The message gives the model's reach at
-        134 N from the laxest (or, for a knee stiffer than the model, the stiffest) corner
-        of the search box, so a surgeon reads how far outside the patient lies."""
+        134 N: the best fit's translation there, which is as lax (or, for a knee stiffer
+        than the model, as stiff) as the search could make the knee, so a surgeon reads how
+        far outside the patient lies."""
         bound = self.on_bound
         if self.rms_mm <= MAX_RMS_MM and not bound:
             return
         lax = float(np.mean(np.array(self.problem.measured_mm) - self.fitted_mm)) >= 0.0
-        corner = np.zeros(self.problem.n_parameters) if lax else np.ones(self.problem.n_parameters)
-        reach = _translation_at(self.problem.knee(corner), self.problem.flexion_deg, RANGE_FORCE_N)
+        reach = _translation_at(self.fitted_knee(), self.problem.flexion_deg, RANGE_FORCE_N)
         where = "at most" if lax else "at least"
         said = "cannot be simulated" if reach is None else f"{where} {reach:.1f} mm"
         raise LaxityOutOfRange(f"laxity outside the model's range (fit RMS {self.rms_mm:.2f} mm; the knee reaches "

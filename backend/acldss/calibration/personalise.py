@@ -69,11 +69,22 @@ def _scaled(spec: KneeSpec, patient: Patient) -> dict:
         comp["plateau_center_mm"] = _point(comp["plateau_center_mm"], s, mirror)
         for key in ("condyle_radius_mm", "plateau_ap_mm", "plateau_ml_mm", "plateau_dish_radius_mm"):
             comp[key] *= s
+        if comp.get("plateau_dish_radius_ml_mm") is not None:
+            comp["plateau_dish_radius_ml_mm"] *= s
+        if comp.get("extension_facet"):
+            facet = comp["extension_facet"]
+            facet["center_mm"], facet["radius_mm"] = _point(facet["center_mm"], s, mirror), facet["radius_mm"] * s
+        if comp.get("meniscus"):
+            for key in ("width_mm", "inner_height_mm", "rim_height_mm", "thickness_mm"):
+                comp["meniscus"][key] *= s
     p = d["patella"]
     p["center_mm"], p["radius_mm"] = _point(p["center_mm"], s, mirror), p["radius_mm"] * s
     for m in d["muscles"]:
         for point in m["path"]:
             point["point_mm"] = _point(point["point_mm"], s, mirror)
+        if m.get("wrap"):
+            m["wrap"]["center_mm"] = _point(m["wrap"]["center_mm"], s, mirror)
+            m["wrap"]["radius_mm"] *= s
         m["max_isometric_force_n"] *= s * s
         m["optimal_fiber_length_mm"] *= s
         m["tendon_slack_length_mm"] *= s

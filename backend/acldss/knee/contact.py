@@ -33,16 +33,18 @@ class ContactSurface:
     compartment: np.ndarray  # (F,) index of the condyle each face meets
     sphere_centers: np.ndarray  # (K,3) femur frame
     sphere_radii: np.ndarray  # (K,)
-    modulus: float  # K (Pa)
-    thickness: float  # h (m)
+    modulus: float  # K (Pa) of the cartilage
+    thickness: float  # h (m) of the cartilage
     nonlinear: bool
     dissipation: float  # c (s/m)
+    face_modulus: np.ndarray  # (F,) K of each face's foundation: the cartilage's, or a meniscus'
+    face_thickness: np.ndarray  # (F,) h of each face's foundation
 
     @cached_property
     def arrays(self) -> tuple:
         """What the compiled kernel reads, in the order ``contact_wrench`` takes it."""
         return (self.centroids, self.areas, self.compartment.astype(np.int64), *self._cells(),
-                self.sphere_centers, self.sphere_radii, float(self.modulus), float(self.thickness),
+                self.sphere_centers, self.sphere_radii, self.face_modulus, self.face_thickness,
                 bool(self.nonlinear), float(self.dissipation))
 
     def _cells(self, per_side: int = CELLS_PER_SIDE):
@@ -66,10 +68,11 @@ class ContactSurface:
 
     def energy_density(self, depth):
         d = np.maximum(depth, 0.0)
+        k, h = self.face_modulus, self.face_thickness
         if self.nonlinear:
-            d = np.minimum(d, 0.999 * self.thickness)
-            return self.modulus * ((self.thickness - d) * np.log1p(-d / self.thickness) + d)
-        return 0.5 * self.modulus * d * d / self.thickness
+            d = np.minimum(d, 0.999 * h)
+            return k * ((h - d) * np.log1p(-d / h) + d)
+        return 0.5 * k * d * d / h
 
     def evaluate(self, pose: Pose, v: np.ndarray | None = None) -> "ContactState":
         """Contact on a batch of poses (for tests and readouts; the solvers call the kernel)."""
@@ -142,7 +145,7 @@ def contact_wrench(R, p, lin, omega, moving, every_face, centroids, areas, compa
             if d <= 0.0:
                 pressure[f] = 0.0
                 continue
-            pr = face_pressure(d, modulus, thickness, nonlinear)
+            pr = face_pressure(d, modulus[f], thickness[f], nonlinear)
             if moving and dissipation > 0.0:
                 rate = (dx * center_vel[k, 0] + dy * center_vel[k, 1] + dz * center_vel[k, 2]) / dist
                 pr *= max(1.0 + 1.5 * dissipation * rate, 0.0)

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from .equilibrium import ConvergenceError
+from .errors import ConvergenceError
 from .forces import ExternalLoad, Workspace
 from .kinematics import COORDINATES, ROTATION_AXES
 from .model import KneeModel

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .dynamics import ForwardSimulation
+from .errors import ConvergenceError
 from .forces import ExternalLoad, Workspace
 from .kinematics import COORDINATES, FLEXION, tibia_pose
 from .model import KneeModel
@@ -24,13 +26,53 @@ FD_STEP = 1e-7
 MAX_STEP = np.array([2e-3, 2e-3, 2e-3, 0.05, 0.05, 0.05])  # m, rad
 
 
-class ConvergenceError(RuntimeError):
-    """A solver that did not reach a solution; nothing it computed is returned."""
+SETTLE_SPAN_S = 0.2
+SETTLE_SPANS = 5
+SETTLED_SPEED_M_S = 1e-4
 
 
 def solve(model: KneeModel, q0, load: ExternalLoad | None = None, free=FREE_BUT_FLEXION,
-          max_iter: int = 100) -> np.ndarray:
-    """Configuration with zero generalised force on the ``free`` coordinates, from ``q0``."""
+          max_iter: int = 100, settle: bool = True) -> np.ndarray:
+    """Configuration with zero generalised force on the ``free`` coordinates, from ``q0``;
+    where the iteration stalls (a near-singular, indefinite stiffness: the knee is soft in
+    some direction and the start is off the stable pose) and ``settle``, the damped forward
+    dynamics settle the knee from the stall and the iteration finishes from there (the
+    continuations first try smaller steps, which cost less)."""
+    try:
+        return _iterate(model, q0, load, free, max_iter)
+    except _Stalled as stall:
+        if not settle:
+            raise
+        return _iterate(model, _settled(model, stall.q, load, list(free)), load, free, max_iter)
+
+
+class _Stalled(ConvergenceError):
+    def __init__(self, message: str, q: np.ndarray):
+        super().__init__(message)
+        self.q = q
+
+
+def _settled(model: KneeModel, q: np.ndarray, load: ExternalLoad | None, free: list[int]) -> np.ndarray:
+    """The pose the damped dynamics reach from ``q`` (the other coordinates held)."""
+    sim = ForwardSimulation(model, {i: float(q[i]) for i in range(6) if i not in free})
+    n = len(sim.free)
+    x = np.concatenate([q[sim.free], np.zeros(n)])
+    for _ in range(SETTLE_SPANS):
+        x = sim.run(x, SETTLE_SPAN_S, None if load is None else (lambda t: load))
+        if np.linalg.norm(x[n:][np.array(sim.free) < 3]) < SETTLED_SPEED_M_S:
+            break
+    return sim.full_state(x)[0]
+
+
+def _iterate(model: KneeModel, q0, load: ExternalLoad | None, free, max_iter: int) -> np.ndarray:
+    """Damped Newton on the free coordinates' generalised forces.
+
+    Each step is first the (barely damped) Newton step on the symmetrised stiffness: for
+    forces that are an energy's gradient it converges fast and, where the stiffness is
+    near-singular, moves least from the start.  A step that raises the weighted residual is
+    retried from the last pose as a Levenberg-Marquardt step on the residual itself (its
+    true Jacobian, so a descent direction even where the stiffness is indefinite or the
+    load follows the tibia), more damped at each retry."""
     free = list(free)
     n = len(free)
     is_translation = np.array(free) < 3
@@ -38,64 +80,165 @@ def solve(model: KneeModel, q0, load: ExternalLoad | None = None, free=FREE_BUT_
     tolerance = np.where(is_translation, FORCE_TOL_N, MOMENT_TOL_NM)
     q = np.array(q0, dtype=float)
     ws = Workspace(model, n + 1)
-    mu = 1e-6
-    merit, q_prev = None, q
+    damping, best = 0.0, None
     for _ in range(max_iter):
         ws.q[:] = q
         ws.q[np.arange(1, n + 1), free] += FD_STEP
         tau = ws.evaluate(False, load)[:, free]
         r = tau[0]
         m = float(np.sum((r * weight) ** 2))
-        if merit is not None and m > merit:  # the last step made things worse: undo it
-            q = q_prev
-            mu = max(mu * 10.0, 1e-4)
-            if mu > 1e8:
+        if best is not None and m > best[0]:  # the last step made things worse: retry it damped
+            _, q, r, jacobian = best
+            damping = max(damping * 10.0, 1e-6)
+            if damping > 1e8:
                 break
-            continue
-        merit, q_prev = m, q
-        if np.all(np.abs(r) < tolerance):
-            if np.any(q < model.lower) or np.any(q > model.upper):
-                bad = [COORDINATES[i] for i in range(6) if not model.lower[i] <= q[i] <= model.upper[i]]
-                raise ConvergenceError(f"equilibrium lies outside the joint range of {bad}")
-            return q
-        stiffness = -(tau[1:] - r).T / FD_STEP
-        stiffness = 0.5 * (stiffness + stiffness.T)
-        diag = np.maximum(np.abs(np.diag(stiffness)), 1e-9)
+        else:
+            if np.all(np.abs(r) < tolerance):
+                if np.any(q < model.lower) or np.any(q > model.upper):
+                    bad = [COORDINATES[i] for i in range(6) if not model.lower[i] <= q[i] <= model.upper[i]]
+                    raise ConvergenceError(f"equilibrium lies outside the joint range of {bad}")
+                return q
+            jacobian = (tau[1:] - r).T / FD_STEP  # d tau / d q
+            best = (m, q, r, jacobian)
+            damping = damping / 3.0 if damping > 1e-6 else 0.0
         try:
-            dx = np.linalg.solve(stiffness + mu * np.diag(diag), r)
+            dx = _newton_step(jacobian, r) if damping == 0.0 else _marquardt_step(jacobian, r, weight, damping)
         except np.linalg.LinAlgError:
-            mu *= 10.0
+            damping = max(damping * 10.0, 1e-6)
             continue
         limit = MAX_STEP[free]
         dx *= min(1.0, float(np.min(limit / np.maximum(np.abs(dx), 1e-300))))
         q = q.copy()
         q[free] += dx
-        mu = max(mu / 3.0, 1e-9)
-    raise ConvergenceError(
-        f"equilibrium not found in {max_iter} iterations (residual {np.sqrt(merit):.3g} N); "
-        "the knee may have no stable pose under this load")
+    raise _Stalled(f"equilibrium not found in {max_iter} iterations (residual {np.sqrt(best[0]):.3g} N); "
+                   "the knee may have no stable pose under this load", best[1])
+
+
+NEWTON_DAMPING = 1e-6  # of each diagonal stiffness: a near-singular knee moves least
+
+
+def _newton_step(jacobian: np.ndarray, r: np.ndarray) -> np.ndarray:
+    stiffness = -0.5 * (jacobian + jacobian.T)
+    diag = np.maximum(np.abs(np.diag(stiffness)), 1e-9)
+    return np.linalg.solve(stiffness + NEWTON_DAMPING * np.diag(diag), r)
+
+
+def _marquardt_step(jacobian: np.ndarray, r: np.ndarray, weight: np.ndarray, damping: float) -> np.ndarray:
+    """The step minimising |W (r + J dx)|^2 + damping |D dx|^2, D the scale of W J."""
+    wj = weight[:, None] * jacobian
+    normal = wj.T @ wj
+    scale = np.maximum(np.diag(normal), 1e-12 * np.max(np.diag(normal)) + 1e-300)
+    return -np.linalg.solve(normal + damping * np.diag(scale), wj.T @ (weight * r))
 
 
 def follow_load(model: KneeModel, q_from, load_at, start: float, stop: float, min_step: float = 0.5,
                 free=FREE_BUT_FLEXION) -> np.ndarray:
     """Equilibrium under ``load_at(stop)`` reached from the one under ``load_at(start)`` at
     ``q_from``: one step if it converges, else by halving the load increment (down to
-    ``min_step``), so that a steep stretch of the load path is followed, not jumped."""
+    ``min_step``), so that a steep stretch of the load path is followed, not jumped.
+    Where even the smallest increment finds no equilibrium nearby, the load path has a
+    limit point (the knee gives way: it snaps through to a farther pose); the path is then
+    followed past it in displacement control."""
     try:
-        return solve(model, q_from, load_at(stop), free)
+        return solve(model, q_from, load_at(stop), free, settle=False)
     except ConvergenceError:
         if abs(stop - start) <= min_step:
-            raise
+            try:
+                return through_limit_point(model, q_from, load_at, start, stop, free)
+            except ConvergenceError:
+                return solve(model, q_from, load_at(stop), free)
     middle = 0.5 * (start + stop)
     q = follow_load(model, q_from, load_at, start, middle, min_step, free)
     return follow_load(model, q, load_at, middle, stop, min_step, free)
+
+
+DISPLACEMENT_STEP_M = 2e-4
+MAX_DISPLACEMENT_M = 0.04
+DISPLACEMENT_TOL_M = 1e-7
+DISPLACEMENT_STIFFNESS = 1e4  # N/m: weighs the displacement condition against the forces
+
+
+def through_limit_point(model: KneeModel, q_from, load_at, start: float, stop: float,
+                        free=FREE_BUT_FLEXION) -> np.ndarray:
+    """Displacement-controlled continuation: move the load's point along the load's line
+    (as at ``q_from``) in small steps, each an equilibrium with the load's magnitude as the
+    unknown, until the magnitude reaches ``stop``; then the equilibrium under ``stop``
+    from there.  This follows the equilibrium path where the force falls or stays flat
+    while the tibia moves on (what a load-controlled step cannot cross)."""
+    unit = load_at(1.0)
+    axis = tibia_pose(q_from).R[0] @ unit.direction
+    target = _load_point_along(q_from[None], unit.point, axis)[0]
+    q, magnitude = np.array(q_from, dtype=float), float(start)
+    for _ in range(int(MAX_DISPLACEMENT_M / DISPLACEMENT_STEP_M)):
+        target += DISPLACEMENT_STEP_M
+        q, magnitude = solve_at_displacement(model, q, magnitude, unit, axis, target, free)
+        if magnitude >= stop:
+            return solve(model, q, load_at(stop), free)
+    raise ConvergenceError(f"the knee gave way under {start:.3g} N and had not come to hold {stop:.3g} N "
+                           f"within {MAX_DISPLACEMENT_M * 1e3:.0f} mm of further travel")
+
+
+def _load_point_along(q: np.ndarray, point: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    pose = tibia_pose(q)
+    return (pose.p + np.einsum("bij,j->bi", pose.R, point)) @ axis
+
+
+def solve_at_displacement(model: KneeModel, q0, magnitude0: float, unit: ExternalLoad, axis: np.ndarray,
+                          target: float, free=FREE_BUT_FLEXION, max_iter: int = 60) -> tuple[np.ndarray, float]:
+    """Equilibrium of the ``free`` coordinates with the load's point at ``target`` along
+    ``axis`` (femur frame), the load's magnitude unknown: damped Newton on the forces and
+    the displacement condition together.  Returns the pose and the magnitude."""
+    free = list(free)
+    n = len(free)
+    is_translation = np.array(free + [0]) < 3
+    weight = np.where(is_translation, 1.0, 1.0 / LEVER_M)
+    ws = Workspace(model, n + 2)
+    q, magnitude = np.array(q0, dtype=float), float(magnitude0)
+    mu, merit, previous = 1e-6, None, None
+    for _ in range(max_iter):
+        ws.q[:] = q
+        ws.q[np.arange(1, n + 1), free] += FD_STEP
+        magnitudes = np.full(n + 2, magnitude)
+        magnitudes[n + 1] += 1.0  # the load's generalised force is linear in its magnitude
+        tau = ws.evaluate(False, ExternalLoad(unit.point, unit.direction, magnitudes))[:, free]
+        along = _load_point_along(ws.q[: n + 1], unit.point, axis)
+        r = np.append(tau[0], DISPLACEMENT_STIFFNESS * (target - along[0]))
+        m = float(np.sum((r * weight) ** 2))
+        if merit is not None and m > merit:
+            q, magnitude = previous
+            mu = max(mu * 10.0, 1e-4)
+            if mu > 1e8:
+                break
+            continue
+        merit, previous = m, (q, magnitude)
+        if np.all(np.abs(tau[0]) < np.where(is_translation[:n], FORCE_TOL_N, MOMENT_TOL_NM)) and abs(
+                target - along[0]) < DISPLACEMENT_TOL_M:
+            return q, magnitude
+        jacobian = np.empty((n + 1, n + 1))
+        jacobian[:n, :n] = (tau[1:n + 1] - tau[0]).T / FD_STEP
+        jacobian[n, :n] = -DISPLACEMENT_STIFFNESS * (along[1:] - along[0]) / FD_STEP
+        jacobian[:n, n] = tau[n + 1] - tau[0]
+        jacobian[n, n] = 0.0
+        diag = np.maximum(np.abs(np.diag(jacobian)), 1e-9)
+        try:
+            dx = -np.linalg.solve(jacobian - mu * np.diag(diag) * np.sign(np.diag(jacobian) + 1e-300), r)
+        except np.linalg.LinAlgError:
+            mu *= 10.0
+            continue
+        limit = np.append(MAX_STEP[free], 50.0)
+        dx *= min(1.0, float(np.min(limit / np.maximum(np.abs(dx), 1e-300))))
+        q = q.copy()
+        q[free] += dx[:n]
+        magnitude += dx[n]
+        mu = max(mu / 3.0, 1e-9)
+    raise ConvergenceError(f"equilibrium at the prescribed displacement not found in {max_iter} iterations")
 
 
 def follow_flexion(model: KneeModel, q_from, flexion: float) -> np.ndarray:
     """Guess for a new flexion angle: turn the tibia about the condyles' centre, so that the
     condyles keep their place on the plateau."""
     q = np.array(q_from, dtype=float)
-    centre = model.contact.sphere_centers.mean(axis=0)
+    centre = model.contact.sphere_centers[: len(model.spec.contact.compartments)].mean(axis=0)  # flexion facets
     old = tibia_pose(q)
     q[FLEXION] = flexion
     new = tibia_pose(q)
@@ -111,21 +254,30 @@ def flex_to(model: KneeModel, q_from, start: float, stop: float, min_step: float
     so that a stretch where the pose changes fast (a graft or ligament going taut) is
     followed rather than jumped."""
     try:
-        return solve(model, follow_flexion(model, q_from, stop), load)
+        return solve(model, follow_flexion(model, q_from, stop), load, settle=False)
     except ConvergenceError:
         if abs(stop - start) <= min_step:
-            raise
+            return solve(model, follow_flexion(model, q_from, stop), load)
     middle = 0.5 * (start + stop)
     q = flex_to(model, q_from, start, middle, min_step, load)
     return flex_to(model, q, middle, stop, min_step, load)
 
 
+START_ANGLES = np.radians([0.0, 30.0, 60.0])
+
+
 def unloaded_pose(model: KneeModel, flexion: float, max_step: float = np.radians(10.0)) -> np.ndarray:
-    """Equilibrium without external load at ``flexion`` (rad), reached from full extension
-    by continuation in flexion."""
-    q = solve(model, np.zeros(6))
-    steps = max(1, int(np.ceil(abs(flexion) / max_step)))
-    angles = np.linspace(0.0, flexion, steps + 1)
-    for start, stop in zip(angles[:-1], angles[1:], strict=True):
-        q = flex_to(model, q, start, stop)
-    return q
+    """Equilibrium without external load at ``flexion`` (rad), reached by continuation in
+    flexion from full extension, or, where the knee has no unloaded pose found there (a
+    graft fixed tight in flexion over-constrains extension), from 30 or 60 deg."""
+    for begin in START_ANGLES:
+        try:
+            q = solve(model, follow_flexion(model, np.zeros(6), begin))
+        except ConvergenceError:
+            continue
+        steps = max(1, int(np.ceil(abs(flexion - begin) / max_step)))
+        angles = np.linspace(begin, flexion, steps + 1)
+        for start, stop in zip(angles[:-1], angles[1:], strict=True):
+            q = flex_to(model, q, start, stop)
+        return q
+    raise ConvergenceError("the knee has no unloaded pose at 0, 30 or 60 deg to start from")

@@ -112,6 +112,7 @@ def evaluate(model: KneeModel, q, v=None, load: ExternalLoad | None = None, grav
 def _forces(q, v, moving, gravity, every_face, load_point, load_direction, load_magnitude, n_bundles, x, vel, unit, rates,
             tau, lengths, tensions, depth, pressure, contact_force, contact_moment,
             femur_points, tibia_points, pat_center, pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner,
+            seg_wrap, wrap_center, wrap_radius, wrap_sense,
             zero_load_length, stiffness, ligament_damping, fmax, opt, slack, pennation, activation,
             centroids, areas, compartment, cell_faces, cell_start, cell_center, cell_radius, cell_compartment,
             sphere_centers, radii, modulus, thickness, nonlinear, dissipation, mass, com, gravity_vector,
@@ -124,8 +125,8 @@ def _forces(q, v, moving, gravity, every_face, load_point, load_direction, load_
         lin = v[i, :3]
         omega = axes.T @ v[i, 3:]
         dpos = path_geometry(R, p, lin, omega, moving, q[i, FLEXION], v[i, FLEXION], femur_points, tibia_points,
-                             pat_center, pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner, lengths[i],
-                             rates, x, vel, unit)
+                             pat_center, pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner, seg_wrap,
+                             wrap_center, wrap_radius, wrap_sense, lengths[i], rates, x, vel, unit)
         for e in range(n_bundles):
             strain = lengths[i, e] / zero_load_length[e] - 1.0
             if moving:

@@ -33,22 +33,82 @@ def _disk_grid(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([x.ravel(), y.ravel()], axis=1), np.concatenate([first, second])
 
 
+def _sagitta(r: float, x):
+    return np.zeros_like(x) if r == 0 else np.sign(r) * (abs(r) - np.sqrt(r * r - x * x))
+
+
+def _dish_height(c: Compartment, ax, az):
+    """Height of the plateau's dish above its centre's tangent plane, at local (ax, az) mm:
+    a sphere, or with a medio-lateral radius of its own, a sagittal and a coronal circular
+    profile added."""
+    r = c.plateau_dish_radius_mm
+    if c.plateau_dish_radius_ml_mm is None:
+        return _sagitta(r, np.sqrt(ax * ax + az * az))
+    return _sagitta(r, ax) + _sagitta(c.plateau_dish_radius_ml_mm, az)
+
+
+def _placed(c: Compartment, ax, ay, az) -> np.ndarray:
+    """Plateau-local points (mm; ax anterior along the plateau, ay up its normal) tilted by
+    the posterior slope and moved to the plateau centre, in metres in the tibia frame."""
+    slope = np.radians(c.posterior_slope_deg)
+    x = ax * np.cos(slope) - ay * np.sin(slope)
+    y = ax * np.sin(slope) + ay * np.cos(slope)
+    return (np.stack([x, y, az], axis=1) + c.plateau_center_mm) * MM
+
+
 def plateau_mesh(c: Compartment) -> trimesh.Trimesh:
     """Tibial cartilage surface of one compartment, in metres, tibia frame, normals up."""
     disk, faces = _disk_grid(c.mesh_divisions)
     ax = disk[:, 0] * c.plateau_ap_mm / 2
     az = disk[:, 1] * c.plateau_ml_mm / 2
-    rho2 = ax * ax + az * az
-    r = c.plateau_dish_radius_mm
-    ay = np.zeros_like(ax) if r == 0 else np.sign(r) * (abs(r) - np.sqrt(r * r - rho2))
-    slope = np.radians(c.posterior_slope_deg)
-    x = ax * np.cos(slope) - ay * np.sin(slope)
-    y = ax * np.sin(slope) + ay * np.cos(slope)
-    vertices = (np.stack([x, y, az], axis=1) + c.plateau_center_mm) * MM
+    vertices = _placed(c, ax, _dish_height(c, ax, az), az)
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     if mesh.face_normals[:, 1].mean() < 0:
         mesh.invert()
     return mesh
+
+
+def _sector_grid(n_radial: int, n_arc: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, u) of an (n_radial+1) x (n_arc+1) grid on [0,1]^2 and its triangles, diagonals
+    alternating cell by cell so that the grid mirrored in u is itself (n_arc even)."""
+    t, u = np.meshgrid(np.linspace(0.0, 1.0, n_radial + 1), np.linspace(0.0, 1.0, n_arc + 1), indexing="ij")
+    idx = np.arange(t.size).reshape(t.shape)
+    a, b, c, d = (corner.ravel() for corner in (idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]))
+    cells = np.add.outer(np.arange(n_radial), np.arange(n_arc)).ravel() % 2 == 0
+    first = np.where(cells[:, None], np.stack([a, b, c], -1), np.stack([a, b, d], -1))
+    second = np.where(cells[:, None], np.stack([a, c, d], -1), np.stack([b, c, d], -1))
+    return t.ravel(), u.ravel(), np.concatenate([first, second])
+
+
+def meniscus_mesh(c: Compartment) -> trimesh.Trimesh:
+    """The compartment's meniscal horn as a closed solid (metres, tibia frame): its top
+    wedge over the rim sector, its bottom on the plateau surface, and its walls."""
+    m = c.meniscus
+    t, u, faces = _sector_grid(m.radial_divisions, m.arc_divisions)
+    centre = np.pi if m.position == "posterior" else 0.0
+    phi = centre + np.radians(m.arc_deg) * (u - 0.5)
+    a, b = c.plateau_ap_mm / 2, c.plateau_ml_mm / 2
+    inner = 1.0 - m.width_mm / np.hypot(a * np.cos(phi), b * np.sin(phi))  # width_mm along each radius
+    s = inner + (1.0 - inner) * t
+    ax, az = s * a * np.cos(phi), s * b * np.sin(phi)
+    ground = _dish_height(c, ax, az)
+    lift = m.inner_height_mm + (m.rim_height_mm - m.inner_height_mm) * t
+    top = trimesh.Trimesh(_placed(c, ax, ground + lift, az), faces, process=False)
+    if top.face_normals[:, 1].mean() < 0:
+        top.invert()
+    return _closed(top, _placed(c, ax, ground, az))
+
+
+def _closed(top: trimesh.Trimesh, bottom: np.ndarray) -> trimesh.Trimesh:
+    """A surface closed into a solid with ``bottom`` (one vertex under each of its
+    vertices) and walls along its boundary; the top keeps its faces first, in order."""
+    n = len(top.vertices)
+    edges = top.edges[trimesh.grouping.group_rows(top.edges_sorted, require_count=1)]
+    # each boundary edge (a, b) runs with its top face; its wall turns down and back
+    walls = np.concatenate([np.stack([edges[:, 1], edges[:, 0], edges[:, 0] + n], 1),
+                            np.stack([edges[:, 1], edges[:, 0] + n, edges[:, 1] + n], 1)])
+    faces = np.concatenate([top.faces, top.faces[:, ::-1] + n, walls])
+    return trimesh.Trimesh(np.concatenate([top.vertices, bottom]), faces, process=False)
 
 
 def closed_plateau(c: Compartment, depth_mm: float) -> trimesh.Trimesh:
@@ -56,14 +116,7 @@ def closed_plateau(c: Compartment, depth_mm: float) -> trimesh.Trimesh:
     such as OpenSim, that want closed contact meshes).  The top keeps the surface's faces
     in their order, so the slab's first faces are the contact surface's."""
     top = plateau_mesh(c)
-    n = len(top.vertices)
-    bottom = top.vertices - [0.0, depth_mm * MM, 0.0]
-    edges = top.edges[trimesh.grouping.group_rows(top.edges_sorted, require_count=1)]
-    # each boundary edge (a, b) runs with its top face; its wall turns down and back
-    walls = np.concatenate([np.stack([edges[:, 1], edges[:, 0], edges[:, 0] + n], 1),
-                            np.stack([edges[:, 1], edges[:, 0] + n, edges[:, 1] + n], 1)])
-    faces = np.concatenate([top.faces, top.faces[:, ::-1] + n, walls])
-    return trimesh.Trimesh(np.concatenate([top.vertices, bottom]), faces, process=False)
+    return _closed(top, top.vertices - [0.0, depth_mm * MM, 0.0])
 
 
 def bone_meshes(spec: KneeSpec) -> dict[str, trimesh.Trimesh]:

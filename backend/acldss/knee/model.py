@@ -17,10 +17,10 @@ import numpy as np
 
 from . import ligaments as lig
 from .contact import ContactSurface, foundation_modulus
-from .geometry import plateau_mesh
+from .geometry import meniscus_mesh, plateau_mesh
 from .kinematics import COORDINATES
-from .paths import PatellaTrack, PathSet
-from .schema import DEFAULT_MODEL, ROTATIONS, Bundle, KneeSpec, load_spec
+from .paths import PatellaTrack, PathSet, Wrap
+from .schema import DEFAULT_MODEL, ROTATIONS, Bundle, KneeSpec, WrapCylinder, load_spec
 
 MM = 1e-3
 DEG = np.pi / 180.0
@@ -95,18 +95,41 @@ def _coordinate_arrays(spec: KneeSpec):
 
 
 def _contact(spec: KneeSpec) -> ContactSurface:
+    """The plateaus' faces and each meniscal horn's, every face with its foundation."""
     c = spec.contact
-    meshes = [plateau_mesh(comp) for comp in c.compartments]
+    cartilage = foundation_modulus(c.youngs_modulus_mpa * 1e6, c.poisson_ratio)
+    meshes, compartment, modulus, thickness = [], [], [], []
+    spheres = [(comp.condyle_center_mm, comp.condyle_radius_mm) for comp in c.compartments]
+    for k, comp in enumerate(c.compartments):
+        layers = [(plateau_mesh(comp), cartilage, c.thickness_mm)]
+        if comp.meniscus is not None:
+            m = comp.meniscus
+            layers.append((meniscus_mesh(comp), foundation_modulus(m.youngs_modulus_mpa * 1e6, c.poisson_ratio),
+                           m.thickness_mm))
+        # each of the condyle's spheres meets the compartment's faces: an extension facet is
+        # a further sphere with its own copy of them
+        facets = [k]
+        if comp.extension_facet is not None:
+            facets.append(len(spheres))
+            spheres.append((comp.extension_facet.center_mm, comp.extension_facet.radius_mm))
+        for sphere in facets:
+            for mesh, k_face, h_mm in layers:
+                meshes.append(mesh)
+                compartment.append(np.full(len(mesh.faces), sphere))
+                modulus.append(np.full(len(mesh.faces), k_face))
+                thickness.append(np.full(len(mesh.faces), h_mm * MM))
     return ContactSurface(
         centroids=np.concatenate([m.triangles_center for m in meshes]),
         areas=np.concatenate([m.area_faces for m in meshes]),
-        compartment=np.concatenate([np.full(len(m.faces), k) for k, m in enumerate(meshes)]),
-        sphere_centers=np.array([comp.condyle_center_mm for comp in c.compartments]) * MM,
-        sphere_radii=np.array([comp.condyle_radius_mm for comp in c.compartments]) * MM,
-        modulus=foundation_modulus(c.youngs_modulus_mpa * 1e6, c.poisson_ratio),
+        compartment=np.concatenate(compartment),
+        sphere_centers=np.array([centre for centre, _ in spheres]) * MM,
+        sphere_radii=np.array([radius for _, radius in spheres]) * MM,
+        modulus=cartilage,
         thickness=c.thickness_mm * MM,
         nonlinear=c.law == "nonlinear",
         dissipation=c.dissipation_s_per_m,
+        face_modulus=np.concatenate(modulus),
+        face_thickness=np.concatenate(thickness),
     )
 
 
@@ -116,11 +139,19 @@ def _patella(spec: KneeSpec) -> PatellaTrack:
                         p.rotation_per_flexion)
 
 
+def _wrap(cylinder: WrapCylinder | None) -> Wrap | None:
+    if cylinder is None:
+        return None
+    sense = 1.0 if cylinder.side == "posterior" else -1.0
+    return Wrap(np.array(cylinder.center_mm) * MM, cylinder.radius_mm * MM, sense)
+
+
 def _tension_elements(spec: KneeSpec, patella: PatellaTrack) -> tuple[Bundles, Muscles, PathSet]:
     paths = [_path_points(b) for b in spec.ligaments]
     paths += [[(p.body, None if p.point_mm is None else np.array(p.point_mm) * MM) for p in m.path]
               for m in spec.muscles]
-    pathset = PathSet.build(paths, patella)
+    wraps = [None] * len(spec.ligaments) + [_wrap(m.wrap) for m in spec.muscles]
+    pathset = PathSet.build(paths, patella, wraps)
     n = len(spec.ligaments)
     zero = np.zeros((1, 6))
     geometric = pathset.lengths(zero)[0, :n]
@@ -222,3 +253,13 @@ def with_bundle_parameters(model: KneeModel, names, stiffness_n, reference_strai
     bundles = replace(model.bundles, stiffness=k,
                       zero_load_length=lig.zero_load_length(model.bundles.reference_length, strain))
     return replace(model, spec=model.spec.model_copy(update={"ligaments": ligaments}), bundles=bundles)
+
+
+def with_activation(model: KneeModel, activation: dict[str, float]) -> KneeModel:
+    """The model with the named muscles' activation set (their tone: a guarding patient)."""
+    unknown = set(activation) - set(model.muscles.names)
+    if unknown:
+        raise KeyError(f"no muscles named {sorted(unknown)}")
+    muscles = [m.model_copy(update={"activation": float(activation[m.name])}) if m.name in activation else m
+               for m in model.spec.muscles]
+    return with_spec(model, KneeSpec.model_validate(model.spec.model_copy(update={"muscles": muscles}).model_dump()))

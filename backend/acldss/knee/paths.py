@@ -41,6 +41,18 @@ def patella_position(flexion, center, radius, angle0, ratio, pos, dpos):
 
 
 @dataclass(frozen=True)
+class Wrap:
+    """A frictionless cylinder fixed to the femur, its axis along the femur's z, over which
+    an element's femur-to-tibia segment wraps where the straight line would cross it.
+    ``sense`` +1: the path from the femoral to the tibial point turns about +z (passes
+    posterior of the axis going distally); -1 the other way."""
+
+    center: np.ndarray  # (3,) femur frame, m (z only places it for display and OpenSim)
+    radius: float  # m
+    sense: float
+
+
+@dataclass(frozen=True)
 class PathSet:
     femur_points: np.ndarray  # (Pf,3)
     tibia_points: np.ndarray  # (Pt,3)
@@ -49,10 +61,15 @@ class PathSet:
     seg_end: np.ndarray  # (S,)
     owner: np.ndarray  # (S,) element of each segment
     n_elements: int
+    seg_wrap: np.ndarray  # (S,) index into the wraps, -1 for a straight segment
+    wraps: tuple[Wrap, ...]
 
     @classmethod
-    def build(cls, paths: list[list[tuple[str, np.ndarray | None]]], patella: PatellaTrack) -> "PathSet":
-        """``paths``: per element, its points in order as (body, point-or-None)."""
+    def build(cls, paths: list[list[tuple[str, np.ndarray | None]]], patella: PatellaTrack,
+              wraps: list[Wrap | None] | None = None) -> "PathSet":
+        """``paths``: per element, its points in order as (body, point-or-None); ``wraps``:
+        per element, the cylinder its femur-to-tibia segment wraps over, or None."""
+        wraps = wraps or [None] * len(paths)
         femur, tibia, refs = [], [], []
         for path in paths:
             row = []
@@ -67,12 +84,16 @@ class PathSet:
                     row.append((PATELLA, 0))
             refs.append(row)
         offset = {FEMUR: 0, TIBIA: len(femur), PATELLA: len(femur) + len(tibia)}
-        start, end, owner = [], [], []
+        start, end, owner, seg_wrap, used = [], [], [], [], []
         for e, row in enumerate(refs):
             for (ba, ia), (bb, ib) in zip(row[:-1], row[1:]):
                 start.append(offset[ba] + ia)
                 end.append(offset[bb] + ib)
                 owner.append(e)
+                wrapped = wraps[e] is not None and {ba, bb} == {FEMUR, TIBIA}
+                seg_wrap.append(len(used) if wrapped else -1)
+                if wrapped:
+                    used.append(wraps[e])
         return cls(
             femur_points=np.array(femur, dtype=float).reshape(-1, 3),
             tibia_points=np.array(tibia, dtype=float).reshape(-1, 3),
@@ -81,14 +102,20 @@ class PathSet:
             seg_end=np.array(end, dtype=np.int64),
             owner=np.array(owner, dtype=np.int64),
             n_elements=len(paths),
+            seg_wrap=np.array(seg_wrap, dtype=np.int64),
+            wraps=tuple(used),
         )
 
     @cached_property
     def arrays(self) -> tuple:
         """What the compiled kernels read, in the order ``path_geometry`` takes it."""
         t = self.patella
+        centers = np.array([w.center for w in self.wraps], dtype=float).reshape(-1, 3)
+        radii = np.array([w.radius for w in self.wraps], dtype=float)
+        senses = np.array([w.sense for w in self.wraps], dtype=float)
         return (self.femur_points, self.tibia_points, np.asarray(t.center, dtype=float), float(t.radius),
-                float(t.angle0), float(t.ratio), self.seg_start, self.seg_end, self.owner)
+                float(t.angle0), float(t.ratio), self.seg_start, self.seg_end, self.owner, self.seg_wrap,
+                centers, radii, senses)
 
     def lengths(self, q: np.ndarray) -> np.ndarray:
         """Element lengths (B,E) at configurations ``q`` (B,6)."""
@@ -112,11 +139,47 @@ def path_scratch(paths: PathSet) -> tuple:
 
 
 @njit(cache=True)
+def wrapped_segment(femoral, tibial, center, radius, sense, grad):
+    """Length of the shortest path from ``femoral`` to ``tibial`` that keeps outside a
+    cylinder (axis along z through ``center``) on the side ``sense`` says, and in ``grad``
+    its gradient with respect to the tibial point.  In the cylinder's cross-section the
+    path is tangent, arc, tangent; unrolled, the whole path is a straight line, so its
+    length is the hypotenuse of that planar length and the axial separation.  Where the
+    straight line clears the cylinder (the tangent points would cross) it is the straight
+    line, which the wrapped length meets with the same slope."""
+    px, py = femoral[0] - center[0], femoral[1] - center[1]
+    sx, sy = tibial[0] - center[0], tibial[1] - center[1]
+    dz = tibial[2] - femoral[2]
+    dp, ds = np.sqrt(px * px + py * py), np.sqrt(sx * sx + sy * sy)
+    if dp > radius and ds > radius:
+        t1 = np.arctan2(py, px) + sense * np.arccos(radius / dp)
+        t2 = np.arctan2(sy, sx) - sense * np.arccos(radius / ds)
+        arc = sense * (t2 - t1)
+        arc = (arc + np.pi) % (2.0 * np.pi) - np.pi
+        if arc > 0.0:
+            lp, ls = np.sqrt(dp * dp - radius * radius), np.sqrt(ds * ds - radius * radius)
+            planar = lp + radius * arc + ls
+            length = np.sqrt(planar * planar + dz * dz)
+            ux = (sx - radius * np.cos(t2)) / ls
+            uy = (sy - radius * np.sin(t2)) / ls
+            grad[0], grad[1], grad[2] = planar / length * ux, planar / length * uy, dz / length
+            return length
+    d0, d1 = tibial[0] - femoral[0], tibial[1] - femoral[1]
+    length = np.sqrt(d0 * d0 + d1 * d1 + dz * dz)
+    grad[0], grad[1], grad[2] = d0 / length, d1 / length, dz / length
+    return length
+
+
+@njit(cache=True)
 def path_geometry(R, p, lin, omega, moving, flexion, flexion_rate, femur_points, tibia_points, pat_center,
-                  pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner, lengths, rates, x, vel, unit):
+                  pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner, seg_wrap, wrap_center, wrap_radius,
+                  wrap_sense, lengths, rates, x, vel, unit):
     """Fill every point's position ``x`` (and velocity ``vel`` if ``moving``), every
     segment's unit vector, and the elements' ``lengths`` and lengthening ``rates``.
-    Returns d(patella position)/d(flexion) for the patella's generalised force."""
+    Returns d(patella position)/d(flexion) for the patella's generalised force.  A wrapped
+    segment's "unit vector" is the gradient of its length with respect to its end point
+    (minus that of its start point when the start is the tibial one), so the pull and the
+    rate use it as they use a straight segment's direction."""
     nf, nt = femur_points.shape[0], tibia_points.shape[0]
     for i in range(nf):
         x[i] = femur_points[i]
@@ -135,10 +198,18 @@ def path_geometry(R, p, lin, omega, moving, flexion, flexion_rate, femur_points,
     vel[nf + nt] = dpos * flexion_rate
     lengths[:] = 0.0
     rates[:] = 0.0
+    grad = np.empty(3)
     for s in range(seg_start.shape[0]):
-        d = x[seg_end[s]] - x[seg_start[s]]
-        length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-        unit[s] = d / length
+        w = seg_wrap[s]
+        if w >= 0:
+            tibia_first = seg_start[s] >= nf
+            a, b = (seg_end[s], seg_start[s]) if tibia_first else (seg_start[s], seg_end[s])
+            length = wrapped_segment(x[a], x[b], wrap_center[w], wrap_radius[w], wrap_sense[w], grad)
+            unit[s] = -grad if tibia_first else grad
+        else:
+            d = x[seg_end[s]] - x[seg_start[s]]
+            length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            unit[s] = d / length
         lengths[owner[s]] += length
         if moving:
             dv = vel[seg_end[s]] - vel[seg_start[s]]

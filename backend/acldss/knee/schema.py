@@ -121,6 +121,37 @@ class Bundle(Strict):
         return via
 
 
+class MeniscalHorn(Strict):
+    """A meniscus' horn as a wedge of elastic foundation on the plateau's rim: a sector of
+    the rim centred on the plateau's posterior (or anterior) point, ``width_mm`` inward
+    from the rim, rising from ``inner_height_mm`` at its free edge to ``rim_height_mm`` at
+    the rim.  Its whole closed surface carries springs (as OpenSim's elastic foundation
+    does on a contact mesh), so the condyle meets its free edge and climbs its slope."""
+
+    position: Literal["posterior", "anterior"] = "posterior"
+    arc_deg: Annotated[float, Field(gt=0, le=180)] = Field(description="the sector's angle about the plateau centre")
+    width_mm: Positive
+    inner_height_mm: NonNegative
+    rim_height_mm: Positive
+    youngs_modulus_mpa: Positive
+    thickness_mm: Positive = Field(description="the foundation's thickness: the meniscus' own height")
+    radial_divisions: Annotated[int, Field(ge=1, le=40)] = 6
+    arc_divisions: Annotated[int, Field(ge=2, le=80, multiple_of=2)] = 16  # even: a mirror-symmetric mesh
+    source: str = ""
+
+
+class CondyleFacet(Strict):
+    """A second sphere of the same condyle: the medial condyle's distal "extension facet",
+    of a larger radius than its posterior "flexion facet" (Iwaki, Pinskerova & Freeman
+    2000), which stands proud of the flexion sphere only distally and anteriorly, so the
+    plateau meets it in the last degrees of extension.  Both spheres press on the plateau
+    (and meniscus) faces; where both touch (the facets' junction) their springs add."""
+
+    center_mm: Vec3 = Field(description="femur frame")
+    radius_mm: Positive
+    source: str = ""
+
+
 class Compartment(Strict):
     """One tibiofemoral compartment: a spherical condyle on a sloped, dished plateau."""
 
@@ -133,15 +164,29 @@ class Compartment(Strict):
     plateau_dish_radius_mm: float = Field(
         description="radius of the plateau's spherical dish: >0 concave, <0 convex, 0 flat"
     )
+    plateau_dish_radius_ml_mm: float | None = Field(
+        None, description="a different medio-lateral radius: the dish is then the sum of a sagittal and a "
+                          "coronal circular profile (>0 concave, <0 convex, 0 flat)")
     posterior_slope_deg: Annotated[float, Field(ge=-5, le=20)]
     mesh_divisions: Annotated[int, Field(ge=4, le=80, multiple_of=2)] = 20  # even: a mirror-symmetric mesh
+    meniscus: MeniscalHorn | None = None
+    extension_facet: CondyleFacet | None = None
     source: str = ""
 
     @model_validator(mode="after")
     def _dish_fits(self):
         r = abs(self.plateau_dish_radius_mm)
-        if r and r <= max(self.plateau_ap_mm, self.plateau_ml_mm) / 2:
+        if self.plateau_dish_radius_ml_mm is None and r and r <= max(self.plateau_ap_mm, self.plateau_ml_mm) / 2:
             raise ValueError("plateau_dish_radius_mm must exceed half the plateau size (or be 0)")
+        r_ml = abs(self.plateau_dish_radius_ml_mm or 0.0)
+        if self.plateau_dish_radius_ml_mm is not None and (r and r <= self.plateau_ap_mm / 2
+                                                           or r_ml and r_ml <= self.plateau_ml_mm / 2):
+            raise ValueError("plateau_dish_radius_mm must exceed half the plateau's length and "
+                             "plateau_dish_radius_ml_mm half its width (or be 0)")
+        if self.meniscus is not None and self.meniscus.width_mm >= min(self.plateau_ap_mm, self.plateau_ml_mm) / 2:
+            raise ValueError("meniscus.width_mm must be less than half the plateau's smaller dimension")
+        if self.meniscus is not None and self.meniscus.inner_height_mm > self.meniscus.rim_height_mm:
+            raise ValueError("meniscus.inner_height_mm must not exceed rim_height_mm")
         return self
 
 
@@ -169,11 +214,24 @@ class Patella(Strict):
     source: str = ""
 
 
+class WrapCylinder(Strict):
+    """A cylinder fixed to the femur, axis along its medio-lateral z, over which the path's
+    femur-to-tibia segment wraps where the straight line would cut it (OpenSim's
+    WrapCylinder): the hamstrings and gastrocnemius over the posterior condyles."""
+
+    center_mm: Vec3 = Field(description="a point on the axis, femur frame")
+    radius_mm: Positive
+    side: Literal["posterior", "anterior"] = Field(
+        "posterior", description="the side of the axis the path passes, going from the femur to the tibia")
+    source: str = ""
+
+
 class Muscle(Strict):
     """Hill-type musculotendon unit, rigid tendon, Thelen 2003 force-length curves."""
 
     name: str
     path: list[PathPoint] = Field(min_length=2)
+    wrap: WrapCylinder | None = None
     max_isometric_force_n: Positive
     optimal_fiber_length_mm: Positive
     tendon_slack_length_mm: Positive
@@ -186,6 +244,9 @@ class Muscle(Strict):
         bodies = {p.body for p in self.path}
         if "tibia" not in bodies or not bodies & {"femur", "patella"}:
             raise ValueError("path must join the femur (or patella) to the tibia")
+        crossings = sum({a.body, b.body} == {"femur", "tibia"} for a, b in zip(self.path, self.path[1:]))
+        if self.wrap is not None and crossings != 1:
+            raise ValueError("wrap: the path must have exactly one segment from a femur point to a tibia point")
         return self
 
 
@@ -269,6 +330,8 @@ def load_spec(path: str | Path) -> KneeSpec:
 
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[3] / "models" / "knee" / "generic.toml"
+# the candidate successor of the generic knee (issue 14): its anatomy, not yet its planning
+ANATOMIC_MODEL = DEFAULT_MODEL.with_name("anatomic.toml")
 
 
 def _without_none(value):

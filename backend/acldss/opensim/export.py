@@ -18,13 +18,17 @@ The mapping, element by element:
   the engine's Thelen 2003 force-length curves sampled as PiecewiseLinearFunctions
   (1,001 points over 0-2 optimal lengths), a force-velocity curve of 1 (the engine has
   none), the same pennation, and a PrescribedController holding each muscle's control,
-  which is its activation, at the engine's value.  The patella
+  which is its activation, at the engine's value.  A muscle's wrap is a WrapCylinder on
+  the femur (axis z, quadrant -x for a posterior wrap) and a PathWrap on its path; for a
+  cylinder OpenSim's wrap is the same shortest path (tangent, helix, tangent).  The patella
   point is a MovingPathPoint on the femur whose x and y are Sine functions of flexion:
   the engine's circle exactly.
-- Contact: per compartment, the condyle's cartilage sphere is a ContactSphere on the
-  femur and the plateau a ContactMesh on the tibia, closed into a slab (written beside
-  the .osim as STL); an ElasticFoundationForce joins them with stiffness K/h (Pa/m),
-  which is the engine's linear law p = K d / h, and the same Hunt-Crossley dissipation.
+- Contact: per compartment, the condyle's cartilage sphere (and its extension facet's)
+  is a ContactSphere on the femur and the plateau a ContactMesh on the tibia, closed into
+  a slab (written beside the .osim as STL), the meniscal horn another ContactMesh (the
+  closed solid the engine's springs cover); an ElasticFoundationForce joins each sphere
+  to each surface with the surface's stiffness K/h (Pa/m), which is the engine's linear
+  law p = K d / h, and the same Hunt-Crossley dissipation.
   OpenSim's elastic foundation is linear only: a model with the nonlinear law is
   refused rather than silently changed.  Friction is zero, as in the engine.
 - Gravity: the model's vector (the femur frame is ground's).
@@ -39,7 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..knee.geometry import bone_meshes, closed_plateau
+from ..knee.contact import foundation_modulus
+from ..knee.geometry import bone_meshes, closed_plateau, meniscus_mesh
 from ..knee.kinematics import COORDINATES, ROTATION_AXES
 from ..knee.ligaments import EPS_L
 from ..knee.model import KneeModel
@@ -79,7 +84,7 @@ def _objects(parent: ET.Element, tag: str, name: str) -> ET.Element:
     return objects
 
 
-def _body(bodies, name, mass, com, inertia, mesh_file):
+def _body(bodies, name, mass, com, inertia, mesh_file) -> ET.Element:
     body = _add(bodies, "Body", name=name)
     _add(body, "mass", mass)
     _add(body, "mass_center", com)
@@ -88,6 +93,7 @@ def _body(bodies, name, mass, com, inertia, mesh_file):
     mesh = _add(geometry, "Mesh", name=f"{name}_bone")
     _add(mesh, "socket_frame", "..")
     _add(mesh, "mesh_file", mesh_file)
+    return body
 
 
 def _linear(parent):
@@ -187,14 +193,48 @@ def _curve(parent, tag, values):
     _add(curve, "y", values(x))
 
 
+WRAP_LENGTH_M = 0.2  # along the axis: far longer than any path's medio-lateral travel
+
+
+def _wrap_name(element_name: str) -> str:
+    return f"{element_name}_wrap"
+
+
+def _wrap_cylinders(femur: ET.Element, model: KneeModel):
+    """Each muscle's wrap as a WrapCylinder on the femur, its axis the femur's z (OpenSim's
+    cylinder axis is its own z), active on the side the path passes."""
+    specs = [(m.name, m.wrap) for m in model.spec.muscles if m.wrap is not None]
+    if not specs:
+        return
+    objects = _objects(femur, "WrapObjectSet", "wrapobjectset")
+    for name, wrap in specs:
+        cylinder = _add(objects, "WrapCylinder", name=_wrap_name(name))
+        _add(cylinder, "xyz_body_rotation", [0.0, 0.0, 0.0])
+        _add(cylinder, "translation", np.array(wrap.center_mm) * 1e-3)
+        _add(cylinder, "quadrant", "-x" if wrap.side == "posterior" else "+x")
+        _add(cylinder, "radius", wrap.radius_mm * 1e-3)
+        _add(cylinder, "length", WRAP_LENGTH_M)
+
+
+def _path_wrap(muscle: ET.Element, name: str):
+    path = muscle.find("GeometryPath")
+    wraps = _objects(path, "PathWrapSet", "")
+    wrap = _add(wraps, "PathWrap", name=f"{name}_pathwrap")
+    _add(wrap, "wrap_object", _wrap_name(name))
+    _add(wrap, "method", "hybrid")
+    _add(wrap, "range", "-1 -1")  # integers: every point of the path
+
+
 def _muscles(forces, controllers, model: KneeModel):
     m = model.muscles
     n = model.n_bundles
-    for j, name in enumerate(m.names):
+    for j, (name, spec) in enumerate(zip(m.names, model.spec.muscles, strict=True)):
         muscle = _add(forces, "RigidTendonMuscle", name=name)
         _add(muscle, "min_control", 0.0)
         _add(muscle, "max_control", 1.0)
         _path(muscle, model, n + j, [0.8, 0.1, 0.1])
+        if spec.wrap is not None:
+            _path_wrap(muscle, name)
         _add(muscle, "max_isometric_force", m.fmax[j])
         _add(muscle, "optimal_fiber_length", m.optimal_length[j])
         _add(muscle, "tendon_slack_length", m.slack_length[j])
@@ -210,32 +250,62 @@ def _muscles(forces, controllers, model: KneeModel):
             _constant(functions, a)
 
 
+def _sphere(geometry, name: str, center_m, radius_m):
+    sphere = _add(geometry, "ContactSphere", name=name)
+    _add(sphere, "socket_frame", "/bodyset/femur")
+    _add(sphere, "location", center_m)
+    _add(sphere, "orientation", [0, 0, 0])
+    _add(sphere, "radius", radius_m)
+
+
+def _mesh(geometry, name: str, filename: str):
+    mesh = _add(geometry, "ContactMesh", name=name)
+    _add(mesh, "socket_frame", "/bodyset/tibia")
+    _add(mesh, "location", [0, 0, 0])
+    _add(mesh, "orientation", [0, 0, 0])
+    _add(mesh, "filename", filename)
+
+
+def _foundation(forces, name: str, sphere: str, mesh: str, stiffness: float, dissipation: float):
+    force = _add(forces, "ElasticFoundationForce", name=name)
+    params = _objects(force, "ElasticFoundationForce::ContactParametersSet", "contact_parameters")
+    p = _add(params, "ElasticFoundationForce::ContactParameters")
+    _add(p, "geometry", f"{sphere} {mesh}")
+    _add(p, "stiffness", stiffness)
+    _add(p, "dissipation", dissipation)
+    for friction in ("static_friction", "dynamic_friction", "viscous_friction"):
+        _add(p, friction, 0.0)
+    _add(force, "transition_velocity", 0.1)
+
+
 def _contact(forces, geometry, model: KneeModel, out_dir: Path, stem: str) -> list[Path]:
+    """Per compartment: its condyle's spheres (flexion facet, and the extension facet if
+    any) on the femur, its plateau slab and meniscus solid on the tibia, and one elastic
+    foundation for every sphere-surface pair, each with the surface's stiffness."""
     c = model.contact
+    nu = model.spec.contact.poisson_ratio
     written = []
     for k, comp in enumerate(model.spec.contact.compartments):
-        mesh_path = out_dir / f"{stem}_{comp.name}_plateau.stl"
-        closed_plateau(comp, SLAB_DEPTH_MM).export(mesh_path)
-        written.append(mesh_path)
-        sphere = _add(geometry, "ContactSphere", name=f"{comp.name}_condyle")
-        _add(sphere, "socket_frame", "/bodyset/femur")
-        _add(sphere, "location", c.sphere_centers[k])
-        _add(sphere, "orientation", [0, 0, 0])
-        _add(sphere, "radius", c.sphere_radii[k])
-        plateau = _add(geometry, "ContactMesh", name=f"{comp.name}_plateau")
-        _add(plateau, "socket_frame", "/bodyset/tibia")
-        _add(plateau, "location", [0, 0, 0])
-        _add(plateau, "orientation", [0, 0, 0])
-        _add(plateau, "filename", mesh_path.name)
-        force = _add(forces, "ElasticFoundationForce", name=f"{comp.name}_contact")
-        params = _objects(force, "ElasticFoundationForce::ContactParametersSet", "contact_parameters")
-        p = _add(params, "ElasticFoundationForce::ContactParameters")
-        _add(p, "geometry", f"{comp.name}_condyle {comp.name}_plateau")
-        _add(p, "stiffness", c.modulus / c.thickness)
-        _add(p, "dissipation", c.dissipation)
-        for friction in ("static_friction", "dynamic_friction", "viscous_friction"):
-            _add(p, friction, 0.0)
-        _add(force, "transition_velocity", 0.1)
+        surfaces = [(f"{comp.name}_plateau", closed_plateau(comp, SLAB_DEPTH_MM), c.modulus / c.thickness)]
+        if comp.meniscus is not None:
+            m = comp.meniscus
+            stiffness = foundation_modulus(m.youngs_modulus_mpa * 1e6, nu) / (m.thickness_mm * 1e-3)
+            surfaces.append((f"{comp.name}_meniscus", meniscus_mesh(comp), stiffness))
+        for name, mesh, _ in surfaces:
+            path = out_dir / f"{stem}_{name}.stl"
+            mesh.export(path)
+            written.append(path)
+            _mesh(geometry, name, path.name)
+        spheres = [(f"{comp.name}_condyle", c.sphere_centers[k], c.sphere_radii[k])]
+        if comp.extension_facet is not None:
+            facet = comp.extension_facet
+            spheres.append((f"{comp.name}_extension_facet", np.array(facet.center_mm) * 1e-3, facet.radius_mm * 1e-3))
+        for sphere, center, radius in spheres:
+            _sphere(geometry, sphere, center, radius)
+            for surface, _, stiffness in surfaces:
+                label = "" if surface.endswith("_plateau") else "_meniscus"
+                prefix = comp.name if sphere.endswith("_condyle") else f"{comp.name}_extension_facet"
+                _foundation(forces, f"{prefix}{label}_contact", sphere, surface, stiffness, c.dissipation)
     return written
 
 
@@ -271,7 +341,8 @@ def export_osim(model: KneeModel, out: str | Path) -> list[Path]:
     _add(root, "credits", f"written by acldss from '{model.spec.name}', model hash {model.content_hash}")
     _add(root, "gravity", model.gravity)
     bodies = _objects(root, "BodySet", "bodyset")
-    _body(bodies, "femur", 1.0, [0, 0, 0], [0.01, 0.01, 0.01, 0, 0, 0], f"{stem}_femur_bone.stl")
+    femur = _body(bodies, "femur", 1.0, [0, 0, 0], [0.01, 0.01, 0.01, 0, 0, 0], f"{stem}_femur_bone.stl")
+    _wrap_cylinders(femur, model)
     i = model.tibia_inertia
     _body(bodies, "tibia", model.tibia_mass, model.tibia_com,
           [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]], f"{stem}_tibia_bone.stl")

@@ -144,13 +144,35 @@ class _Reader:
         body = _body_of(socket, self.frames)
         return {self.femur: "femur", self.tibia: "tibia"}.get(body)
 
-    def read_path(self, force) -> tuple[list[tuple[str, list[float] | None]], ET.Element | None] | None:
-        """[(body, point_mm)], and the moving point if there is one; None if unreadable."""
-        points, moving = [], None
+    def femur_wrap(self, name: str | None) -> dict | None:
+        """A WrapCylinder on the femur, axis along its z and sided in x, as a model file's
+        wrap; None for any other wrap object."""
+        for body in self.components("BodySet"):
+            if body.get("name") != self.femur:
+                continue
+            for cylinder in body.findall("WrapObjectSet/objects/WrapCylinder"):
+                rotation = _floats(cylinder, "xyz_body_rotation", [0, 0, 0])
+                side = {"-x": "posterior", "+x": "anterior"}.get((cylinder.findtext("quadrant") or "").strip())
+                if cylinder.get("name") == name and side and np.allclose(rotation, 0.0):
+                    return {"center_mm": [x * 1e3 for x in _floats(cylinder, "translation", [0, 0, 0])],
+                            "radius_mm": float(cylinder.findtext("radius")) * 1e3, "side": side,
+                            "source": f"imported from {self.path.name}"}
+        return None
+
+    def read_path(self, force) -> tuple[list[tuple[str, list[float] | None]], ET.Element | None, dict | None] | None:
+        """[(body, point_mm)], the moving point if there is one, and the femoral wrap
+        cylinder if there is one; None if unreadable."""
+        points, moving, wrap = [], None, None
         geometry = force.find("GeometryPath")
-        if geometry is None or geometry.find("PathWrapSet/objects") is not None and len(
-                geometry.find("PathWrapSet/objects")):
+        if geometry is None:
             return None
+        wraps = geometry.findall("PathWrapSet/objects/PathWrap")
+        if len(wraps) > 1:
+            return None
+        if wraps:
+            wrap = self.femur_wrap((wraps[0].findtext("wrap_object") or "").strip())
+            if wrap is None:
+                return None
         for p in geometry.find("PathPointSet/objects") or []:
             body = self.body_name(p.findtext("socket_parent_frame"))
             if p.tag == "PathPoint" and body:
@@ -160,7 +182,7 @@ class _Reader:
                 moving = p
             else:
                 return None
-        return points, moving
+        return points, moving, wrap
 
 
 def _group(name: str) -> str:
@@ -175,7 +197,8 @@ def _bundles(reader: _Reader) -> list[dict]:
             continue
         name = force.get("name")
         read = reader.read_path(force)
-        if read is None or read[1] is not None or read[0][0][0] != "femur" or read[0][-1][0] != "tibia":
+        straight = read is not None and read[1] is None and read[2] is None
+        if not straight or read[0][0][0] != "femur" or read[0][-1][0] != "tibia":
             reader.skipped.append(f"ligament {name}: its path (wrapping, moving or conditional points, or not "
                                   "femur to tibia) is not imported")
             continue
@@ -248,8 +271,9 @@ def _muscles(reader: _Reader) -> tuple[list[dict], dict | None]:
         read = reader.read_path(force)
         track = None if read is None or read[1] is None else _patella(read[1], reader)
         if read is None or (read[1] is not None and track is None):
-            reader.skipped.append(f"muscle {name}: its path (wrapping, conditional points, or a moving point "
-                                  "that is not a circle in flexion) is not imported")
+            reader.skipped.append(f"muscle {name}: its path (wrapping other than one femoral cylinder, "
+                                  "conditional points, or a moving point that is not a circle in flexion) is not "
+                                  "imported")
             continue
         if track is not None:
             if patella is not None and any(not np.isclose(patella[k], track[k]).all() for k in track
@@ -261,7 +285,7 @@ def _muscles(reader: _Reader) -> tuple[list[dict], dict | None]:
             reader.skipped.append(f"muscle {name}: {force.tag}'s tendon and curves become a rigid tendon "
                                   "with Thelen 2003 curves")
         muscles.append({
-            "name": name, "path": [{"body": b, "point_mm": p} for b, p in read[0]],
+            "name": name, "path": [{"body": b, "point_mm": p} for b, p in read[0]], "wrap": read[2],
             "max_isometric_force_n": float(force.findtext("max_isometric_force")),
             "optimal_fiber_length_mm": float(force.findtext("optimal_fiber_length")) * 1e3,
             "tendon_slack_length_mm": float(force.findtext("tendon_slack_length")) * 1e3,
@@ -297,10 +321,36 @@ def fit_plateau(mesh: trimesh.Trimesh) -> dict:
             "mesh_divisions": int(round(np.sqrt(len(top) / 2)))}
 
 
-def _contact(reader: _Reader) -> tuple[dict, list[str]]:
-    geometry = {g.get("name"): g for g in reader.components("ContactGeometrySet")}
-    generic = reader.generic.contact
-    compartments, stiffness, dissipation, used = [], [], [], set()
+def fit_meniscus(mesh: trimesh.Trimesh, compartment: dict) -> dict:
+    """A meniscal horn's shape from its closed solid as acldss writes it (its top surface's
+    vertices first): the inverse of ``geometry.meniscus_mesh`` on the fitted plateau."""
+    top = mesh.vertices[: len(mesh.vertices) // 2] * 1e3
+    slope = np.radians(compartment["posterior_slope_deg"])
+    rel = top - compartment["plateau_center_mm"]
+    ax = rel[:, 0] * np.cos(slope) + rel[:, 1] * np.sin(slope)
+    ay = -rel[:, 0] * np.sin(slope) + rel[:, 1] * np.cos(slope)
+    az = rel[:, 2]
+    a, b, r = compartment["plateau_ap_mm"] / 2, compartment["plateau_ml_mm"] / 2, compartment["plateau_dish_radius_mm"]
+    ground = 0.0 if r == 0 else np.sign(r) * (abs(r) - np.sqrt(r * r - (ax * ax + az * az)))
+    lift = ay - ground
+    s = np.hypot(ax / a, az / b)
+    phi = np.arctan2(az / b, ax / a)
+    posterior = np.mean(np.cos(phi)) < 0
+    if posterior:
+        phi = np.mod(phi, 2 * np.pi)
+    rim = s > 1 - 1e-6
+    inner = np.isclose((1 - s) * np.hypot(ax / s, az / s), np.max((1 - s) * np.hypot(ax / s, az / s)))
+    arcs = len(np.unique(np.round(phi, 4)))  # STL vertices are float32
+    return {"position": "posterior" if posterior else "anterior", "arc_deg": float(np.degrees(np.ptp(phi))),
+            "width_mm": float(np.max((1 - s) * np.hypot(ax / s, az / s))), "inner_height_mm": float(lift[inner].mean()),
+            "rim_height_mm": float(lift[rim].mean()),
+            "radial_divisions": len(top) // arcs - 1, "arc_divisions": arcs - 1}
+
+
+def _foundations(reader: _Reader, geometry: dict) -> list[tuple[ET.Element, ET.Element, ET.Element, ET.Element]]:
+    """(force, parameters, femoral sphere, tibial mesh) of every elastic foundation that
+    joins a femoral ContactSphere to a ContactMesh at the tibia's origin."""
+    out = []
     for force in reader.components("ForceSet"):
         if force.tag != "ElasticFoundationForce":
             continue
@@ -316,22 +366,67 @@ def _contact(reader: _Reader) -> tuple[dict, list[str]]:
             reader.skipped.append(f"contact {force.get('name')}: only a femoral ContactSphere on a tibial "
                                   "ContactMesh (at the tibia's origin) is imported")
             continue
-        mesh_path = reader.path.parent / plate.findtext("filename")
-        if not mesh_path.exists():
-            mesh_path = reader.path.parent / "Geometry" / plate.findtext("filename")
-        try:
-            mesh = trimesh.load(mesh_path, force="mesh")
-        except (OSError, ValueError) as err:
-            reader.problems.append(f"contact {force.get('name')}: cannot read mesh {mesh_path.name} ({err})")
-            continue
+        out.append((force, params, sphere, plate))
+    return out
+
+
+def _load_mesh(reader: _Reader, plate: ET.Element, force_name: str) -> trimesh.Trimesh | None:
+    mesh_path = reader.path.parent / plate.findtext("filename")
+    if not mesh_path.exists():
+        mesh_path = reader.path.parent / "Geometry" / plate.findtext("filename")
+    try:
+        return trimesh.load(mesh_path, force="mesh")
+    except (OSError, ValueError) as err:
+        reader.problems.append(f"contact {force_name}: cannot read mesh {mesh_path.name} ({err})")
+        return None
+
+
+def _contact(reader: _Reader) -> tuple[dict, list[str]]:
+    """Compartments from the elastic foundations: a new sphere on a new mesh is a condyle on
+    its plateau; a condyle's sphere on a further mesh is its meniscal horn; a further
+    sphere on a plateau is that condyle's extension facet."""
+    geometry = {g.get("name"): g for g in reader.components("ContactGeometrySet")}
+    generic = reader.generic.contact
+    nu, h = generic.poisson_ratio, generic.thickness_mm
+    generic_meniscus = next((c.meniscus for c in generic.compartments if c.meniscus is not None), None)
+    compartments, stiffness, dissipation, used = [], [], [], set()
+    by_sphere, by_plateau = {}, {}
+    for force, params, sphere, plate in _foundations(reader, geometry):
         name = re.sub(r"_contact$", "", force.get("name"))
-        compartments.append({"name": name, "condyle_center_mm": [x * 1e3 for x in _floats(sphere, "location")],
-                             "condyle_radius_mm": float(sphere.findtext("radius")) * 1e3, **fit_plateau(mesh),
-                             "source": f"imported from {reader.path.name}: sphere, and plateau fitted to "
-                                       f"{mesh_path.name}"})
-        stiffness.append(float(params.findtext("stiffness")))
-        dissipation.append(float(params.findtext("dissipation")))
-        used.update(names)
+        sphere_name, mesh_name = sphere.get("name"), plate.get("name")
+        known = by_sphere.get(sphere_name) or by_plateau.get(mesh_name)
+        mesh = None if mesh_name in by_plateau or (known and known.get("meniscus_mesh") == mesh_name) else (
+            _load_mesh(reader, plate, force.get("name")))
+        if known is None:
+            if mesh is None:
+                continue
+            comp = {"name": name, "condyle_center_mm": [x * 1e3 for x in _floats(sphere, "location")],
+                    "condyle_radius_mm": float(sphere.findtext("radius")) * 1e3, **fit_plateau(mesh),
+                    "source": f"imported from {reader.path.name}: sphere, and plateau fitted to "
+                              f"{plate.findtext('filename')}"}
+            compartments.append(comp)
+            by_sphere[sphere_name], by_plateau[mesh_name] = comp, comp
+            stiffness.append(float(params.findtext("stiffness")))
+            dissipation.append(float(params.findtext("dissipation")))
+        elif sphere_name in by_sphere and mesh is not None and "meniscus" not in known:
+            thickness = generic_meniscus.thickness_mm if generic_meniscus else h
+            modulus = float(params.findtext("stiffness")) * thickness * 1e-3  # K = stiffness x h
+            known["meniscus"] = {**fit_meniscus(mesh, known), "thickness_mm": thickness,
+                                 "youngs_modulus_mpa": modulus * (1 + nu) * (1 - 2 * nu) / (1 - nu) / 1e6,
+                                 "source": f"imported from {reader.path.name}: fitted to {plate.findtext('filename')}"}
+            known["meniscus_mesh"] = mesh_name
+        elif mesh_name in by_plateau and sphere_name not in by_sphere and "extension_facet" not in known:
+            known["extension_facet"] = {"center_mm": [x * 1e3 for x in _floats(sphere, "location")],
+                                        "radius_mm": float(sphere.findtext("radius")) * 1e3,
+                                        "source": f"imported from {reader.path.name}"}
+            by_sphere[sphere_name] = known
+        elif not (sphere_name in by_sphere and known.get("meniscus_mesh") == mesh_name):
+            reader.skipped.append(f"contact {force.get('name')}: a third surface or sphere of one compartment; "
+                                  "not imported")
+            continue
+        used.update((sphere_name, mesh_name))
+    for comp in compartments:
+        comp.pop("meniscus_mesh", None)
     for name in geometry:
         if name not in used:
             reader.skipped.append(f"contact geometry {name}: not part of an imported contact")
@@ -340,7 +435,6 @@ def _contact(reader: _Reader) -> tuple[dict, list[str]]:
         return generic.model_dump(), []
     if np.ptp(stiffness) > 1e-9 * max(stiffness) or np.ptp(dissipation) > 1e-12:
         reader.skipped.append("contact: compartments differ in stiffness or dissipation; their mean is used")
-    nu, h = generic.poisson_ratio, generic.thickness_mm
     modulus = float(np.mean(stiffness)) * h * 1e-3  # K = stiffness x h
     youngs = modulus * (1 + nu) * (1 - 2 * nu) / (1 - nu)
     return ({"law": "linear", "youngs_modulus_mpa": youngs / 1e6, "poisson_ratio": nu, "thickness_mm": h,

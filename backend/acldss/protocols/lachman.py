@@ -19,11 +19,27 @@ from ..knee.dynamics import ForwardSimulation
 from ..knee.equilibrium import ConvergenceError
 from ..knee.forces import ExternalLoad, evaluate
 from ..knee.kinematics import FLEXION, tibia_pose
-from ..knee.model import KneeModel
+from ..knee.model import KneeModel, with_activation
 from .readout import knee_state
 
 DEFAULT_FORCES_N = (0.0, 30.0, 67.0, 89.0, 100.0, 134.0)
 ANTERIOR = np.array([1.0, 0.0, 0.0])
+# Muscle tone during the test.  "relaxed" is the model file's own (the generic knee's
+# relaxed resting tone); "guarding" is a patient who tightens the hamstrings against the
+# examiner, which reduces the anterior translation a Lachman test reads (hamstring
+# co-contraction restrains anterior drawer: Li et al. 1999, J Biomech 32:395; verify).
+# The guarding activation, 10 % of maximum, is an assumption, not a measurement.
+GUARDING_ACTIVATION = 0.10
+TONES = ("relaxed", "guarding")
+
+
+def with_tone(model: KneeModel, tone: str) -> KneeModel:
+    if tone not in TONES:
+        raise ValueError(f"tone: must be one of {', '.join(TONES)}")
+    if tone == "relaxed":
+        return model
+    hamstrings = [m for m in model.muscles.names if "hamstring" in m]
+    return with_activation(model, dict.fromkeys(hamstrings, GUARDING_ACTIVATION))
 
 
 def lachman_load(model: KneeModel, force_n: float) -> ExternalLoad:
@@ -167,9 +183,10 @@ def acl_load_share(model: KneeModel, flexion_deg: float, force_n: float) -> floa
 
 
 def lachman(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N, solver: str = "static",
-            **options) -> dict:
+            tone: str = "relaxed", **options) -> dict:
     if not 0.0 <= flexion_deg <= 120.0:
         raise ValueError("flexion_deg: must lie between 0 and 120 deg")
+    model = with_tone(model, tone)
     if solver == "static":
         return lachman_static(model, flexion_deg, forces_n)
     if solver == "dynamic":

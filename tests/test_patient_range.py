@@ -1,0 +1,45 @@
+"""Calibrate and plan over ACL-deficient patients from tight to very lax, short to tall,
+both sides: every case is planned or refused in words, never a bad fit reported as a
+success, and no plan dies on one candidate (issue 14)."""
+
+import numpy as np
+import pytest
+
+from acldss.calibration import calibrate
+from acldss.calibration.fit import MAX_RMS_MM, LaxityOutOfRange
+from acldss.calibration.inputs import LachmanTest, Patient
+from acldss.knee.model import compile_model
+from acldss.planning import plan
+from acldss.planning.candidates import PlanOptions, Pretension
+
+FORCES = (0.0, 30.0, 67.0, 89.0, 100.0, 134.0)
+END_STIFFNESS_N_PER_MM = 25.0  # a knee's stiffness once its restraints are taut (KT-1000 curves: 20-40)
+TOE_FORCE_N = 20.0
+
+
+def deficient_curve(at_134_mm: float) -> list[dict]:
+    """A toe region that takes up the slack, then a linear stretch, reaching ``at_134_mm``."""
+    toe = (at_134_mm - 134.0 / END_STIFFNESS_N_PER_MM) / (1.0 - np.exp(-134.0 / TOE_FORCE_N))
+    return [{"force_n": f, "anterior_translation_mm": float(toe * (1 - np.exp(-f / TOE_FORCE_N))
+                                                             + f / END_STIFFNESS_N_PER_MM)} for f in FORCES]
+
+
+OPTIONS = PlanOptions(bundles=["single", "double"], tibial_offsets_mm=[[0.0, 0.0], [5.0, 0.0], [-5.0, 0.0]],
+                      tensions=[Pretension(pretension_n=20.0), Pretension(pretension_n=60.0)])
+
+
+@pytest.mark.parametrize(("laxity_mm", "height_m", "side"), [
+    (6.0, 1.50, "left"), (10.0, 1.65, "right"), (14.0, 1.78, "left"), (18.0, 1.90, "right"), (22.0, 2.00, "left")])
+def test_each_patient_is_planned_or_refused_in_words(knee, laxity_mm, height_m, side):
+    patient = Patient(height_m=height_m, mass_kg=24.0 * height_m ** 2, side=side)
+    try:
+        result = calibrate(knee.spec, patient, LachmanTest(points=deficient_curve(laxity_mm)), starts=2, workers=1)
+    except LaxityOutOfRange as err:
+        assert str(err).startswith("laxity outside the model's range (")
+        return
+    assert result.fit.rms_mm <= MAX_RMS_MM and not result.fit.on_bound
+    planned = plan(compile_model(result.injured), compile_model(result.intact_twin), OPTIONS, workers=1)
+    scored = len(planned["candidates"])
+    assert scored + len(planned["failed"]) == len(OPTIONS.candidates())
+    assert all(f["error"] for f in planned["failed"])
+    assert scored >= 0.9 * len(OPTIONS.candidates()), planned["failed"]
