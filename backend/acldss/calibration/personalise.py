@@ -69,8 +69,6 @@ def _scaled(spec: KneeSpec, patient: Patient) -> dict:
         comp["plateau_center_mm"] = _point(comp["plateau_center_mm"], s, mirror)
         for key in ("condyle_radius_mm", "plateau_ap_mm", "plateau_ml_mm", "plateau_dish_radius_mm"):
             comp[key] *= s
-        if comp.get("plateau_dish_radius_ml_mm") is not None:
-            comp["plateau_dish_radius_ml_mm"] *= s
         if comp.get("extension_facet"):
             facet = comp["extension_facet"]
             facet["center_mm"], facet["radius_mm"] = _point(facet["center_mm"], s, mirror), facet["radius_mm"] * s

@@ -33,18 +33,10 @@ def _disk_grid(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([x.ravel(), y.ravel()], axis=1), np.concatenate([first, second])
 
 
-def _sagitta(r: float, x):
-    return np.zeros_like(x) if r == 0 else np.sign(r) * (abs(r) - np.sqrt(r * r - x * x))
-
-
 def _dish_height(c: Compartment, ax, az):
-    """Height of the plateau's dish above its centre's tangent plane, at local (ax, az) mm:
-    a sphere, or with a medio-lateral radius of its own, a sagittal and a coronal circular
-    profile added."""
+    """Height of the plateau's dish above its centre's tangent plane, at local (ax, az) mm."""
     r = c.plateau_dish_radius_mm
-    if c.plateau_dish_radius_ml_mm is None:
-        return _sagitta(r, np.sqrt(ax * ax + az * az))
-    return _sagitta(r, ax) + _sagitta(c.plateau_dish_radius_ml_mm, az)
+    return np.zeros_like(ax) if r == 0 else np.sign(r) * (abs(r) - np.sqrt(r * r - (ax * ax + az * az)))
 
 
 def _placed(c: Compartment, ax, ay, az) -> np.ndarray:

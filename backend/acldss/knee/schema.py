@@ -164,9 +164,7 @@ class Compartment(Strict):
     plateau_dish_radius_mm: float = Field(
         description="radius of the plateau's spherical dish: >0 concave, <0 convex, 0 flat"
     )
-    plateau_dish_radius_ml_mm: float | None = Field(
-        None, description="a different medio-lateral radius: the dish is then the sum of a sagittal and a "
-                          "coronal circular profile (>0 concave, <0 convex, 0 flat)")
+
     posterior_slope_deg: Annotated[float, Field(ge=-5, le=20)]
     mesh_divisions: Annotated[int, Field(ge=4, le=80, multiple_of=2)] = 20  # even: a mirror-symmetric mesh
     meniscus: MeniscalHorn | None = None
@@ -176,13 +174,8 @@ class Compartment(Strict):
     @model_validator(mode="after")
     def _dish_fits(self):
         r = abs(self.plateau_dish_radius_mm)
-        if self.plateau_dish_radius_ml_mm is None and r and r <= max(self.plateau_ap_mm, self.plateau_ml_mm) / 2:
+        if r and r <= max(self.plateau_ap_mm, self.plateau_ml_mm) / 2:
             raise ValueError("plateau_dish_radius_mm must exceed half the plateau size (or be 0)")
-        r_ml = abs(self.plateau_dish_radius_ml_mm or 0.0)
-        if self.plateau_dish_radius_ml_mm is not None and (r and r <= self.plateau_ap_mm / 2
-                                                           or r_ml and r_ml <= self.plateau_ml_mm / 2):
-            raise ValueError("plateau_dish_radius_mm must exceed half the plateau's length and "
-                             "plateau_dish_radius_ml_mm half its width (or be 0)")
         if self.meniscus is not None and self.meniscus.width_mm >= min(self.plateau_ap_mm, self.plateau_ml_mm) / 2:
             raise ValueError("meniscus.width_mm must be less than half the plateau's smaller dimension")
         if self.meniscus is not None and self.meniscus.inner_height_mm > self.meniscus.rim_height_mm:
