@@ -293,6 +293,7 @@ function planSection(id) {
   const section = h("section", { id: "plan" }, h("h2", {}, "Surgical plan"),
     h("p", { class: "help" }, "Simulates each candidate graft on the calibrated knee and ranks them by how closely they restore the intact twin's ligament strains (Table 3.4)."));
   const single = h("input", { type: "checkbox", checked: true }), double = h("input", { type: "checkbox", checked: true });
+  const augmentation = h("input", { type: "checkbox", id: "plan-am-augmentation" });
   const tensions = h("input", { value: "20, 40, 60, 90" });
   const graft = select([["bptb", "bone–patellar tendon–bone"], ["hamstring", "quadrupled hamstring"], ["quadriceps", "quadriceps tendon"]], "bptb");
   const { panel, follow } = jobPanel("plan");
@@ -301,7 +302,8 @@ function planSection(id) {
   const button = h("button", { type: "button", id: "start-plan" }, "Plan");
   button.addEventListener("click", async () => {
     error.textContent = "";
-    const bundles = [single.checked ? "single" : null, double.checked ? "double" : null].filter(Boolean);
+    const bundles = [single.checked ? "single" : null, double.checked ? "double" : null,
+      augmentation.checked ? "am_augmentation" : null].filter(Boolean);
     const options = { bundles, grafts: [graft.value],
       tensions: tensions.value.split(/[,; ]+/).filter(Boolean).map((t) => ({ pretension_n: Number(t) })) };
     const r = await call("POST", `/api/v1/patients/${id}/plans`, { options });
@@ -317,9 +319,10 @@ function planSection(id) {
     const lachman = h("div", { class: "plot", id: "lachman-plot" });
     const why = h("p", { id: "candidate-why" });
     const viewerBox = h("div", { id: "viewer-box" });
+    const kept = (c) => (c.kept_native || []).map((b) => `${b} (native)`).join(", ");
     const columns = [["rank", "Rank", (c) => c.rank], ["id", "Candidate", (c) => c.id], ["error", "Strain error", (c) => c.ranking_error],
       ["lax", "134 N vs intact (mm)", (c) => c.lachman.difference_from_intact_mm], ["ikdc", "IKDC", (c) => c.lachman.ikdc_grade],
-      ["gait", "Gait peak graft strain", (c) => c.activities.gait.peak_graft_strain], ["pareto", "Pareto", (c) => (c.pareto ? 0 : 1)]];
+      ["gait", "Gait peak graft strain", (c) => c.activities.gait.peak_graft_strain], ["pareto", "Pareto", (c) => (c.pareto ? 0 : 1)], ["kept", "Native bundle kept", kept]];
     function drawTable() {
       const rows = [...p.candidates].sort((a, b) => { const f = columns.find((c) => c[0] === sortKey)[2]; const x = f(a), y = f(b); return (x < y ? -1 : x > y ? 1 : 0) * (ascending ? 1 : -1); });
       table.replaceChildren(h("thead", {}, h("tr", {}, columns.map(([key, label]) => h("th", { "aria-sort": key === sortKey ? (ascending ? "ascending" : "descending") : "none" },
@@ -327,17 +330,18 @@ function planSection(id) {
         h("tbody", {}, rows.map((c) => h("tr", { class: c.id === selected.id ? "selected" : "", tabindex: 0, "data-id": c.id,
           onclick: () => choose(c), onkeydown: (e) => { if (e.key === "Enter") choose(c); } },
           h("td", {}, c.rank), h("td", {}, c.id), h("td", {}, c.ranking_error.toFixed(2)), h("td", {}, c.lachman.difference_from_intact_mm.toFixed(1)),
-          h("td", {}, c.lachman.ikdc_grade), h("td", {}, `${(c.activities.gait.peak_graft_strain * 100).toFixed(1)} %`), h("td", {}, c.pareto ? "yes" : "")))));
+          h("td", {}, c.lachman.ikdc_grade), h("td", {}, `${(c.activities.gait.peak_graft_strain * 100).toFixed(1)} %`), h("td", {}, c.pareto ? "yes" : ""), h("td", {}, kept(c))))));
     }
     function drawHeat() {
-      const same = p.candidates.filter((c) => c.bundles === selected.bundles && c.graft === selected.graft && c.pretension_n === selected.pretension_n);
+      const kind = (c) => c.kind || (c.bundles === 1 ? "single" : "double");
+      const same = p.candidates.filter((c) => kind(c) === kind(selected) && c.graft === selected.graft && c.pretension_n === selected.pretension_n);
       const offsets = p.options.tibial_offsets_mm;
       const order = same.sort((a, b) => offsets.findIndex((o) => o[0] === a.tibial_offset_mm[0] && o[1] === a.tibial_offset_mm[1]) -
         offsets.findIndex((o) => o[0] === b.tibial_offset_mm[0] && o[1] === b.tibial_offset_mm[1]));
       const cols = [...LIGAMENTS, "total"];
       Plotly.react(heat, [{ type: "heatmap", x: cols, y: order.map((c) => `[${c.tibial_offset_mm.map((v) => v.toFixed(1)).join(", ")}]`),
         z: order.map((c) => cols.map((l) => c.strain_error[l])), colorscale: "YlOrRd", hoverongaps: false }],
-        { title: { text: `Strain error per ligament and tibial position (${selected.bundles === 1 ? "single" : "double"}, ${selected.pretension_n} N)`, font: { size: 13 } },
+        { title: { text: `Strain error per ligament and tibial position (${{ single: "single", double: "double", am_augmentation: "anteromedial augmentation, native pACL kept" }[kind(selected)]}, ${selected.pretension_n ?? `${selected.resting_length_change_pct} %`}${selected.pretension_n === undefined ? "" : " N"})`, font: { size: 13 } },
           margin: { t: 40, l: 110 }, yaxis: { title: "tibial offset [ant, lat] mm" } }, { responsive: true });
     }
     function drawCurves() {
@@ -371,7 +375,8 @@ function planSection(id) {
     choose(selected);
   }
   section.append(h("div", { class: "row" },
-    h("fieldset", {}, h("legend", {}, "Graft bundles"), h("label", {}, single, " single (anteromedial)"), h("label", {}, double, " double")),
+    h("fieldset", {}, h("legend", {}, "Graft bundles"), h("label", {}, single, " single (anteromedial)"), h("label", {}, double, " double"),
+      h("label", {}, augmentation, " anteromedial augmentation (native posterolateral bundle kept)")),
     field("plan-tensions", "Pretensions at 30°", tensions, { unit: "N", help: "Comma-separated; the default is the dissertation's 20, 40, 60, 90 N." }),
     field("plan-graft", "Graft", graft)), h("p", { class: "help" }, "Tibial tunnel: the native footprint and an octagon of 10 mm apothem around it."),
     button, error, panel, result);

@@ -141,3 +141,39 @@ def test_a_candidate_that_cannot_be_tensioned_fails_alone_and_says_why(knees):
     assert [f["id"] for f in result["failed"]] == ["sb-t0-p400-bptb"]
     assert "the graft cannot reach 400 N" in result["failed"][0]["error"]
     assert [e["id"] for e in result["candidates"]] == ["sb-t0-p20-bptb"]
+
+
+def test_am_augmentation_with_a_native_graft_at_the_footprint_is_the_intact_knee(knees):
+    """The dissertation's Table 3.4 experiment: only the anteromedial bundle's tibial
+    insertion moves, the native posterolateral bundle stays."""
+    options = PlanOptions(bundles=["am_augmentation"], grafts=["native"],
+                          tensions=[RestingLength(resting_length_change_pct=0.0)])
+    result = plan(*knees, options, workers=1)
+    assert not result["failed"] and len(result["candidates"]) == 9
+    by_offset = {tuple(e["tibial_offset_mm"]): e for e in result["candidates"]}
+    centre = by_offset[(0.0, 0.0)]
+    assert (centre["kind"], centre["bundles"], centre["kept_native"]) == ("am_augmentation", 1, ["pACL"])
+    assert "pACL" in centre["curves"]["strain"] and "graft_PL" not in centre["curves"]["strain"]
+    assert centre["strain_error"]["total"] == pytest.approx(0.0, abs=1e-8)
+    assert centre["lachman"]["difference_from_intact_mm"] == pytest.approx(0.0, abs=1e-6)
+    assert all(e["strain_error"]["total"] > 0.5 for offset, e in by_offset.items() if offset != (0.0, 0.0))
+    assert result["candidates"][0] is centre
+    assert all(e["kept_native"] == [] for e in native_footprint(knees, [Pretension(pretension_n=20)])["candidates"])
+
+
+def test_figure_3_4_statements_hold_on_the_generic_knee(knees):
+    from acldss.planning.graft_study import RESTING_LENGTH_CHANGES_PCT, graft_study
+
+    study = graft_study(*knees)
+    at_100 = {label: curve[study["force_n"].index(100.0)] for label, curve in study["curves"].items()}
+    intact = at_100["intact"]
+    # the double-bundle native graft is the intact knee rebuilt
+    assert at_100["double-bundle native graft"] == pytest.approx(intact, abs=1e-6)
+    # the posterior bundle adds little to the anterior restraint (cutting it: under 1 mm more)
+    assert 0.0 <= at_100["anteromedial bundle alone"] - intact < 1.0
+    # one anterior bundle holds the knee near intact (the dissertation: 2.7 mm at 100 N)
+    assert abs(at_100["single-bundle native graft"] - intact) < 1.0
+    # very sensitive to resting length: monotone, and +-4 % spans over a quarter of the reading
+    readings = [at_100[f"double, resting length {c:+g} %"] for c in RESTING_LENGTH_CHANGES_PCT]
+    assert readings == sorted(readings) and readings[0] < intact < readings[-1]
+    assert readings[-1] - readings[0] > 0.25 * intact

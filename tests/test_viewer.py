@@ -138,3 +138,19 @@ def test_the_exported_scene_opens_offline(plan_result, tmp_path):
     assert out.stat().st_size > 100_000 and "__VISER_EMBED_DATA__" in out.read_text()[:2000]
     pixels = _screenshot(out.as_uri(), ARTIFACTS / "exported_scene.png")
     assert pixels.std() > 10.0
+
+
+def test_an_augmentation_shows_the_kept_native_bundle(knee):
+    from acldss.planning.candidates import RestingLength
+    from acldss.viewer.scene import PlanScene
+
+    options = PlanOptions(bundles=["am_augmentation"], tibial_offsets_mm=[[0.0, 0.0], [-5.0, 0.0]], grafts=["native"],
+                          tensions=[RestingLength(resting_length_change_pct=0.0)])
+    scene = PlanScene(plan(*knees_for(knee), options, workers=1))
+    moved = next(c for c in scene.candidates if c["tibial_offset_mm"] == [-5.0, 0.0])
+    segments = scene.segments(moved["id"], 0.0)
+    assert {"pACL", "graft_AM"} <= set(segments) and "aACL" not in segments
+    # the kept bundle runs where the native one does, coloured by its own strain in this knee
+    native = scene.segments(None, 0.0)["pACL"][0]
+    assert np.allclose(segments["pACL"][0][0, 0], native[0, 0])
+    assert segments["pACL"][1] == strain_rgb(strain_at(moved["curves"], "pACL", 0.0))

@@ -332,8 +332,29 @@ def _print_table(points, key, key_label):
         print(f"{p[key]:8.1f} {p['anterior_translation_mm']:7.2f} {p['internal_rotation_deg']:8.2f} {cells}")
 
 
+def cmd_graft_study(args) -> int:
+    """Dissertation Figure 3.4 on the knee: native-graft reconstructions and resting lengths."""
+    from .planning import knees_for
+    from .planning.graft_study import graft_study
+
+    result = graft_study(*knees_for(_model(args)), args.flexion)
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return 0
+    print(f"Lachman at {args.flexion:g} deg, anterior translation (mm); dissertation Figure 3.4: a single anterior "
+          f"bundle holds the knee to about {result['dissertation']['single_bundle_at_100n_mm']:g} mm at 100 N, the "
+          "posterior bundle adds little, the curve is very sensitive to resting length")
+    print(f"{'':38s}" + " ".join(f"{f:>6.0f} N" for f in result["force_n"]))
+    for label, curve in result["curves"].items():
+        print(f"{label:38s}" + " ".join(f"{x:8.2f}" for x in curve))
+    return 0
+
+
 def cmd_simulate_lachman(args) -> int:
     from .protocols.lachman import lachman
+
+    if args.graft_study:
+        return cmd_graft_study(args)
 
     result = lachman(_model(args), args.flexion, args.forces, args.solver, tone=args.tone)
     result["tone"] = args.tone
@@ -438,6 +459,9 @@ def parser() -> argparse.ArgumentParser:
     lach.add_argument("--solver", choices=["static", "dynamic"], default="static")
     lach.add_argument("--tone", choices=["relaxed", "guarding"], default="relaxed",
                       help="muscle tone: the model's relaxed tone, or hamstrings guarding at 10 %% of maximum")
+    lach.add_argument("--graft-study", action="store_true",
+                      help="dissertation Figure 3.4: native-graft reconstructions, one and two bundles, and both "
+                           "bundles' resting length changed by -4 to +4 %%")
     lach.set_defaults(func=cmd_simulate_lachman)
     flex = sim.add_parser("flexion", help="passive flexion-extension")
     flex.add_argument("--start", type=float, default=80.0, help="degrees (default 80)")

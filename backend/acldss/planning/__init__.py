@@ -23,7 +23,7 @@ from ..protocols.lachman import lachman
 from .activities import MAX_FLEXION_DEG
 from .cache import ResultCache
 from .candidates import Candidate, PlanOptions, Pretension
-from .graft import GRAFT_NAMES, reconstructed
+from .graft import GRAFT_NAMES, KEPT_NATIVE, reconstructed
 from .score import activity_strains, ikdc_grade, pareto, strain_error, why
 
 SWEEP_START_DEG = 5.0 * math.ceil(MAX_FLEXION_DEG / 5.0)
@@ -77,7 +77,8 @@ def _assess(curves: dict, reference: dict, graft_names: list[str], missing_as_ze
 
 def _entry(candidate: Candidate, curves: dict, reference: dict) -> dict:
     tension = candidate.tension
-    entry = {"id": candidate.id, "bundles": 1 if candidate.bundles == "single" else 2,
+    entry = {"id": candidate.id, "kind": candidate.bundles, "bundles": len(GRAFT_NAMES[candidate.bundles]),
+             "kept_native": list(KEPT_NATIVE[candidate.bundles]),
              "tibial_offset_mm": candidate.tibial_offset_mm, "femoral_offset_mm": candidate.femoral_offset_mm,
              "graft": candidate.graft, "stiffness_n_per_mm": candidate.stiffness_n_per_mm}
     if isinstance(tension, Pretension):

@@ -54,8 +54,15 @@ def octagon_offsets(apothem_mm: float = OCTAGON_APOTHEM_MM) -> list[list[float]]
     return [[0.0, 0.0], *vertices]
 
 
+Kind = Literal["single", "double", "am_augmentation"]
+ID_PREFIX = {"single": "sb", "double": "db", "am_augmentation": "am"}
+
+
 class PlanOptions(Strict):
-    bundles: list[Literal["single", "double"]] = Field(default_factory=lambda: ["single", "double"], min_length=1)
+    bundles: list[Kind] = Field(
+        default_factory=lambda: ["single", "double"], min_length=1,
+        description="single: one graft at the anteromedial attachments; double: two, at both bundles'; "
+                    "am_augmentation: the anteromedial bundle replaced, the native posterolateral bundle kept")
     tibial_offsets_mm: list[Offset2] = Field(default_factory=octagon_offsets, min_length=1,
                                              description="[anterior, lateral] from the native footprint")
     femoral_offsets_mm: list[Offset3] = Field(default_factory=lambda: [[0.0, 0.0, 0.0]], min_length=1,
@@ -82,7 +89,7 @@ class PlanOptions(Strict):
                         for graft in self.grafts:
                             stiffness = (self.custom_stiffness_n_per_mm if graft == "custom"
                                          else GRAFT_STIFFNESS_N_PER_MM[graft])
-                            parts = ["sb" if bundles == "single" else "db", f"t{t}"]
+                            parts = [ID_PREFIX[bundles], f"t{t}"]
                             if len(self.femoral_offsets_mm) > 1:
                                 parts.append(f"f{f}")
                             parts.append(f"p{tension.pretension_n:g}" if isinstance(tension, Pretension)
@@ -96,12 +103,23 @@ class PlanOptions(Strict):
 
 class Candidate(Strict):
     id: str
-    bundles: Literal["single", "double"]
+    bundles: Kind
     tibial_offset_mm: Offset2
     femoral_offset_mm: Offset3
     tension: Pretension | RestingLength
     graft: Literal["bptb", "hamstring", "quadriceps", "custom", "native"]
     stiffness_n_per_mm: Annotated[float, Field(gt=0.0)]
+
+    @classmethod
+    def from_entry(cls, entry: dict) -> Candidate:
+        """The candidate a plan's entry describes (plans before the kinds carry none)."""
+        tension = (Pretension(pretension_n=entry["pretension_n"], fixation_flexion_deg=entry["fixation_flexion_deg"])
+                   if "pretension_n" in entry else
+                   RestingLength(resting_length_change_pct=entry["resting_length_change_pct"]))
+        kind = entry.get("kind", "single" if entry["bundles"] == 1 else "double")
+        return cls(id=entry["id"], bundles=kind, tibial_offset_mm=entry["tibial_offset_mm"],
+                   femoral_offset_mm=entry["femoral_offset_mm"], tension=tension, graft=entry["graft"],
+                   stiffness_n_per_mm=entry["stiffness_n_per_mm"])
 
     def key(self, *model_hashes: str) -> str:
         """Cache key: the knees' content hashes and everything that defines the candidate."""

@@ -2,14 +2,16 @@
 
 The graft runs where the native ACL ran, moved by the candidate's offsets: a single
 bundle from the anteromedial (aACL) attachments, a double graft from both bundles'
-attachments, both moved alike.  Offsets are along the femur's and tibia's axes (x
+attachments, both moved alike; an anteromedial augmentation replaces the aACL alone and
+keeps the native pACL (the intact twin's), as for a partial tear.  Offsets are along the femur's and tibia's axes (x
 anterior, y superior, z lateral; z turns sign on a left knee, which is stored mirrored),
 so a tibial offset lies in the tibia's transverse plane.
 
 Stiffness: a graft of S N/mm stands to the native ACL (240 N/mm in the same literature)
 as S / 240, and so its stiffness per unit strain is that ratio times the patient's own
 native ACL bundles' (the intact twin's: calibrated or Table 3.2): a double graft's
-bundles take the ratio times their native bundle's k, a single bundle the whole ACL's.
+bundles (and an augmentation's) take the ratio times their native bundle's k, a single
+bundle the whole ACL's.
 Measured in the same units as the knee's own ligaments, a graft's excess stiffness over
 the native ACL is the literature's, whatever the model's absolute ligament stiffness.
 Tension: a pretension T at fixation flexion sets each bundle's zero-load length so that,
@@ -29,7 +31,8 @@ from ..knee.model import KneeModel, with_bundle_parameters, with_bundles
 from ..knee.schema import MAX_REFERENCE_STRAIN, Bundle
 from .candidates import NATIVE_ACL_STIFFNESS_N_PER_MM, Candidate, Pretension
 
-GRAFT_NAMES = {"single": ("graft_AM",), "double": ("graft_AM", "graft_PL")}
+GRAFT_NAMES = {"single": ("graft_AM",), "double": ("graft_AM", "graft_PL"), "am_augmentation": ("graft_AM",)}
+KEPT_NATIVE = {"single": (), "double": (), "am_augmentation": ("pACL",)}
 NATIVE = {"graft_AM": "aACL", "graft_PL": "pACL"}
 GRAFT_DAMPING_N_S = 0.003  # as the native bundles (OpenSim's default)
 GAUSS_SEIDEL_SWEEPS = 2
@@ -54,7 +57,7 @@ def graft_bundles(intact: KneeModel, candidate: Candidate) -> list[Bundle]:
     bundles = []
     for name in names:
         source = native[NATIVE[name]]
-        k = ratio * (whole_acl if len(names) == 1 else source.stiffness_n)
+        k = ratio * (whole_acl if candidate.bundles == "single" else source.stiffness_n)
         bundles.append(Bundle(name=name, femur_mm=_shifted(source.femur_mm, candidate.femoral_offset_mm, lateral),
                               tibia_mm=_shifted(source.tibia_mm, tibial, lateral), stiffness_n=k,
                               reference_strain=0.0, damping_n_s=GRAFT_DAMPING_N_S,
@@ -68,7 +71,11 @@ def _with_strains(knee: KneeModel, bundles: list[Bundle], strains) -> KneeModel:
 
 
 def reconstructed(injured: KneeModel, intact: KneeModel, candidate: Candidate) -> KneeModel:
-    """The injured knee with the candidate's graft fixed as the candidate says."""
+    """The injured knee, with the native bundles the candidate keeps, and the candidate's
+    graft fixed as the candidate says."""
+    kept = [b for b in intact.spec.ligaments if b.name in KEPT_NATIVE[candidate.bundles]]
+    if kept:
+        injured = with_bundles(injured, *kept)
     bundles = graft_bundles(intact, candidate)
     if not isinstance(candidate.tension, Pretension):
         # l0 = native l0 (1 + change); the reference strain at extension is then L_ext / l0 - 1

@@ -5,16 +5,20 @@ from __future__ import annotations
 
 from itertools import groupby
 
+KIND_LABEL = {"single": "single bundle", "double": "double bundle",
+              "am_augmentation": "anteromedial augmentation (native pACL kept)"}
+
 
 def _setting(entry: dict) -> tuple:
     tension = entry.get("pretension_n", entry.get("resting_length_change_pct"))
-    return (entry["bundles"], tuple(entry["femoral_offset_mm"]), tension, entry["graft"])
+    return (entry.get("kind", "single" if entry["bundles"] == 1 else "double"), tuple(entry["femoral_offset_mm"]),
+            tension, entry["graft"])
 
 
 def _label(setting: tuple) -> str:
-    bundles, femoral, tension, graft = setting
+    kind, femoral, tension, graft = setting
     femur = "" if not any(femoral) else f", femoral offset {list(femoral)} mm"
-    return f"{'single' if bundles == 1 else 'double'} bundle, {graft}, tension {tension:g}{femur}"
+    return f"{KIND_LABEL[kind]}, {graft}, tension {tension:g}{femur}"
 
 
 def strain_error_tables(result: dict) -> str:

@@ -17,7 +17,7 @@ from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
 from ..knee.model import compile_model  # noqa: E402
 from ..knee.schema import loads_spec  # noqa: E402
-from ..planning.candidates import Candidate, Pretension, RestingLength  # noqa: E402
+from ..planning.candidates import Candidate  # noqa: E402
 from ..planning.graft import graft_bundles  # noqa: E402
 
 A4 = (8.27, 11.69)
@@ -116,16 +116,14 @@ def _figures(c: dict):
 def _graft_3d(c: dict):
     intact = compile_model(loads_spec(c["knees"]["intact"]))
     r = c["recommended_candidate"]
-    tension = (Pretension(pretension_n=r["pretension_n"], fixation_flexion_deg=r["fixation_flexion_deg"])
-               if "pretension_n" in r else RestingLength(resting_length_change_pct=r["resting_length_change_pct"]))
-    candidate = Candidate(id=c["recommended"], bundles="single" if r["bundles"] == 1 else "double",
-                          tibial_offset_mm=r["tibial_offset_mm"], femoral_offset_mm=r["femoral_offset_mm"],
-                          tension=tension, graft=r["graft"], stiffness_n_per_mm=r["stiffness_n_per_mm"])
+    candidate = Candidate.from_entry({**r, "id": c["recommended"]})
     fig = plt.figure(figsize=A4)
     ax = fig.add_subplot(projection="3d")
+    kept = set(r.get("kept_native", []))
     for b in intact.spec.ligaments:
-        if b.name not in ("aACL", "pACL"):
-            ax.plot(*np.array([b.femur_mm, b.tibia_mm]).T[[0, 2, 1]], color="0.6")
+        if b.name not in ("aACL", "pACL") or b.name in kept:
+            ax.plot(*np.array([b.femur_mm, b.tibia_mm]).T[[0, 2, 1]], color="0.6",
+                    **({"label": f"{b.name} (native, kept)"} if b.name in kept else {}))
     for b in graft_bundles(intact, candidate):
         ax.plot(*np.array([b.femur_mm, b.tibia_mm]).T[[0, 2, 1]], color="red", linewidth=3, label=b.name)
     for comp in intact.spec.contact.compartments:

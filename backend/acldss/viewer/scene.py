@@ -10,7 +10,7 @@ import numpy as np
 from ..knee.kinematics import COORDINATES, tibia_pose
 from ..knee.model import KneeModel, compile_model
 from ..knee.schema import loads_spec
-from ..planning.candidates import Candidate, Pretension, RestingLength
+from ..planning.candidates import Candidate
 from ..planning.graft import graft_bundles
 from ..protocols.readout import CLINICAL_NAMES, MIRRORED
 
@@ -56,12 +56,6 @@ def strain_at(curves: dict, name: str, flexion_deg: float) -> float:
     return float(np.interp(flexion_deg, angles[order], np.asarray(curves["strain"][name])[order]))
 
 
-def candidate_of(entry: dict) -> Candidate:
-    tension = (Pretension(pretension_n=entry["pretension_n"], fixation_flexion_deg=entry["fixation_flexion_deg"])
-               if "pretension_n" in entry else RestingLength(resting_length_change_pct=entry["resting_length_change_pct"]))
-    return Candidate(id=entry["id"], bundles="single" if entry["bundles"] == 1 else "double",
-                     tibial_offset_mm=entry["tibial_offset_mm"], femoral_offset_mm=entry["femoral_offset_mm"],
-                     tension=tension, graft=entry["graft"], stiffness_n_per_mm=entry["stiffness_n_per_mm"])
 
 
 class PlanScene:
@@ -97,8 +91,9 @@ class PlanScene:
     def graft_paths(self, candidate_id: str):
         if candidate_id not in self._graft_paths:
             entry = self.by_id[candidate_id]
-            self._graft_paths[candidate_id] = {**self._paths(self.injured.spec.ligaments),
-                                               **self._paths(graft_bundles(self.intact, candidate_of(entry)))}
+            kept = [b for b in self.intact.spec.ligaments if b.name in entry.get("kept_native", [])]
+            self._graft_paths[candidate_id] = {**self._paths(self.injured.spec.ligaments), **self._paths(kept),
+                                               **self._paths(graft_bundles(self.intact, Candidate.from_entry(entry)))}
         return self._graft_paths[candidate_id]
 
     def segments(self, candidate_id: str | None, flexion_deg: float) -> dict[str, tuple[np.ndarray, tuple]]:
@@ -140,7 +135,7 @@ class PlanScene:
             site = tuple(c[key])
             if site not in best or c["rank"] < best[site]["rank"]:
                 best[site] = c
-        return [(c["id"], c["rank"], np.array(point(graft_bundles(self.intact, candidate_of(c))[0])) * MM)
+        return [(c["id"], c["rank"], np.array(point(graft_bundles(self.intact, Candidate.from_entry(c))[0])) * MM)
                 for c in best.values()]
 
 
