@@ -12,7 +12,6 @@ import argparse
 import time
 
 import numpy as np
-
 from acldss.calibration import calibrate
 from acldss.calibration.inputs import LachmanTest, Patient
 from acldss.knee.model import acl_deficient, load_model, with_bundle_parameters

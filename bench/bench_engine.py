@@ -8,7 +8,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-
 from acldss.knee.equilibrium import unloaded_pose
 from acldss.knee.forces import Workspace, evaluate
 from acldss.knee.model import load_model

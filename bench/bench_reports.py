@@ -13,7 +13,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from acldss.knee.model import acl_deficient, load_model
 from acldss.protocols.lachman import lachman
 from acldss.reports.batch import run_batch

@@ -9,7 +9,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-
 from acldss.knee.model import load_model
 from acldss.planning import knees_for, plan
 from acldss.viewer.app import PlanViewer

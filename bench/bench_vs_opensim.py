@@ -17,7 +17,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from acldss.knee.model import acl_deficient, load_model
 from acldss.opensim.export import export_osim
 from acldss.opensim.simulate import OpenSimKnee

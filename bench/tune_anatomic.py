@@ -12,11 +12,10 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from scipy.optimize import minimize
-
 from acldss.knee.model import compile_model
 from acldss.knee.schema import ANATOMIC_MODEL, KneeSpec, load_spec
 from acldss.protocols.plausibility import PUBLISHED, figures, holds
+from scipy.optimize import minimize
 
 BUNDLES = ("aACL", "pACL", "aPCL", "pPCL", "aMCL", "pMCL", "pDMCL")
 # (name, low, high): reference strains, resting tone, medial dish radius (mm), meniscal horn

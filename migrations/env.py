@@ -1,9 +1,8 @@
 """Alembic environment: the URL comes from acldss's configuration (db/migrate.py)."""
 
+from acldss.db.models import Base
 from alembic import context
 from sqlalchemy import create_engine
-
-from acldss.db.models import Base
 
 config = context.config
 

@@ -1,7 +1,6 @@
 from pathlib import Path
 
 import pytest
-
 from acldss.knee.model import acl_deficient, load_model, with_spec
 from acldss.knee.schema import ANATOMIC_MODEL, Gravity
 

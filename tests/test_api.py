@@ -1,11 +1,11 @@
 """The service over HTTP: a started server with a worker, on SQLite and on PostgreSQL."""
 
-import pytest
 import tomllib
-from sqlalchemy import create_engine, func, select
 
+import pytest
 from acldss.db.models import AuditEntry
 from service import Service, environment, free_port, reset_postgres, reset_redis, wait_for
+from sqlalchemy import create_engine, func, select
 
 PATIENT = {"code": "KNEE-017", "birth_year": 1994, "sex": "female", "height_m": 1.68, "mass_kg": 61.0,
            "injured_side": "left"}
@@ -99,7 +99,6 @@ def check_viewer(service, clinician, pid, plan_job):
     """The plan's 3D viewer through the API: a short-lived link, the page, the scene over
     the proxied websocket; the link is no bearer token, and a wrong one opens nothing."""
     import httpx
-
     from viser_client import ViserClient
 
     opened = clinician.post(f"/api/v1/patients/{pid}/plans/{plan_job}/viewer")

@@ -8,7 +8,6 @@ import time
 
 import numpy as np
 import pytest
-
 from acldss.calibration import calibrate
 from acldss.calibration.fit import (
     STIFFNESS_FACTORS,

@@ -5,7 +5,6 @@ import subprocess
 import sys
 
 import pytest
-
 from acldss.calibration.inputs import LachmanTest, MriLengths, Patient, read_lachman
 from acldss.knee.schema import ModelFileError
 

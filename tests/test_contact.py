@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from acldss.knee.contact import ContactSurface, foundation_modulus
 from acldss.knee.geometry import plateau_mesh
 from acldss.knee.kinematics import tibia_pose

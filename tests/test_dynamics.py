@@ -5,7 +5,6 @@ import dataclasses
 
 import numpy as np
 import pinocchio as pin
-
 from acldss.knee.dynamics import ForwardSimulation, build_pinocchio
 from acldss.knee.forces import potential_energy
 from acldss.knee.kinematics import tibia_pose

@@ -3,7 +3,6 @@ matches Pinocchio's; batching changes nothing."""
 
 import numpy as np
 import pinocchio as pin
-
 from acldss.knee.dynamics import build_pinocchio
 from acldss.knee.forces import evaluate, potential_energy
 
@@ -44,7 +43,7 @@ def test_batched_equals_one_by_one(knee):
     qs = random_poses(5)
     vs = RNG.normal(0, 0.05, (5, 6))
     batched = evaluate(knee, qs, vs).tau
-    single = np.array([evaluate(knee, q, v).tau[0] for q, v in zip(qs, vs)])
+    single = np.array([evaluate(knee, q, v).tau[0] for q, v in zip(qs, vs, strict=True)])
     assert np.allclose(batched, single, rtol=1e-12, atol=1e-12)
 
 

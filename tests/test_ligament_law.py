@@ -3,7 +3,6 @@
 import csv
 
 import numpy as np
-
 from acldss.knee import ligaments as lig
 
 

@@ -4,7 +4,6 @@ import tomllib
 
 import numpy as np
 import pytest
-
 from acldss.knee.model import acl_deficient, with_bundle_changes, with_bundles, without
 from acldss.knee.schema import DEFAULT_MODEL, Bundle, ModelFileError, load_spec, parse_spec
 

@@ -4,7 +4,6 @@ import re
 
 import numpy as np
 import pytest
-
 from acldss.knee.model import compile_model
 from acldss.knee.schema import load_spec
 from acldss.opensim.export import export_osim

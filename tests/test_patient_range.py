@@ -4,7 +4,6 @@ success, and no plan dies on one candidate (issue 14)."""
 
 import numpy as np
 import pytest
-
 from acldss.calibration import calibrate
 from acldss.calibration.fit import MAX_RMS_MM, LaxityOutOfRange
 from acldss.calibration.inputs import LachmanTest, Patient

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from acldss.calibration.inputs import MriLengths, Patient
 from acldss.calibration.personalise import personalise
 from acldss.knee.model import compile_model

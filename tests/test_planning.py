@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from acldss.knee.model import with_bundle_parameters
 from acldss.planning import knees_for, plan, simulate
 from acldss.planning.candidates import PlanOptions, Pretension, RestingLength, octagon_offsets

@@ -5,7 +5,6 @@ section 6)."""
 
 import numpy as np
 import pytest
-
 from acldss.knee.model import acl_deficient
 from acldss.protocols.flexion import passive_flexion
 from acldss.protocols.lachman import lachman

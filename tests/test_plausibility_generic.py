@@ -4,7 +4,6 @@ successor, the anatomic knee, to the fuller set."""
 
 import numpy as np
 import pytest
-
 from acldss.protocols.flexion import passive_flexion
 from acldss.protocols.lachman import acl_load_share, lachman
 

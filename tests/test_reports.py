@@ -4,11 +4,10 @@ import csv
 import json
 
 import pytest
-from pypdf import PdfReader
-
 from acldss.planning.candidates import PlanOptions, Pretension
 from acldss.protocols.lachman import lachman
 from acldss.reports.batch import read_patients, report_one, run_batch
+from pypdf import PdfReader
 
 FORCES = [0, 30, 67, 89, 134]
 SMALL = PlanOptions(bundles=["single"], tibial_offsets_mm=[[0, 0], [-5, 0]], tensions=[Pretension(pretension_n=40)])

@@ -5,7 +5,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from acldss.knee.model import load_model
 from acldss.planning import knees_for, plan
 from acldss.planning.candidates import PlanOptions, Pretension
@@ -96,7 +95,7 @@ def test_a_slider_update_moves_and_recolours_the_bundles(viewer, plan_result):
     best = plan_result["candidates"][0]
     expected = viewer.scene.segments(best["id"], 60.0)
     moved = 0
-    for name, (pairs, rgb) in expected.items():
+    for name, (pairs, _rgb) in expected.items():
         update = merged_updates(after, f"/ligaments/{name}")
         before = latest(messages, "LineSegmentsMessage", f"/ligaments/{name}")
         assert "points" in update, name

@@ -4,7 +4,6 @@ the whole flow from log-in to plan result, a validation message, the plots' data
 from pathlib import Path
 
 import pytest
-
 from service import Service, environment, free_port
 
 ARTIFACTS = Path(__file__).parent / "artifacts"

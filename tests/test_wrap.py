@@ -3,7 +3,6 @@ hamstrings as flexors that pull the tibia posteriorly at every angle."""
 
 import numpy as np
 import pytest
-
 from acldss.knee import equilibrium
 from acldss.knee.forces import evaluate
 from acldss.knee.paths import wrapped_segment

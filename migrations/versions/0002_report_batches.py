@@ -5,9 +5,8 @@ Revises: 0001
 Create Date: 2026-12-13 18:02:23.110032
 """
 
-from alembic import op
 import sqlalchemy as sa
-
+from alembic import op
 
 revision = '0002'
 down_revision = '0001'

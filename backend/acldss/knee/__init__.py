@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numba
 
-
 ENGINE_DIGEST = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(Path(__file__).parent.glob("*.py")))
                                ).hexdigest()[:16]
 """A hash of the engine's sources: part of every cache key, so a changed engine never

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+
 import numpy as np
 from numba import njit
 
@@ -74,7 +75,7 @@ class ContactSurface:
             return k * ((h - d) * np.log1p(-d / h) + d)
         return 0.5 * k * d * d / h
 
-    def evaluate(self, pose: Pose, v: np.ndarray | None = None) -> "ContactState":
+    def evaluate(self, pose: Pose, v: np.ndarray | None = None) -> ContactState:
         """Contact on a batch of poses (for tests and readouts; the solvers call the kernel)."""
         b = pose.p.shape[0]
         moving = v is not None

@@ -118,7 +118,7 @@ def bone_meshes(spec: KneeSpec) -> dict[str, trimesh.Trimesh]:
     femur_shaft = trimesh.creation.cylinder(radius=shaft_r, segment=[[0, 0.02, 0], [0.01, 0.30, 0]])
     condyles = [trimesh.creation.icosphere(3, radius=(c.condyle_radius_mm - spec.contact.thickness_mm / 2) * MM)
                 for c in comps]
-    for mesh, c in zip(condyles, comps):
+    for mesh, c in zip(condyles, comps, strict=True):
         mesh.apply_translation(np.array(c.condyle_center_mm) * MM)
     top = min(c.plateau_center_mm[1] for c in comps) - spec.contact.thickness_mm / 2
     width = max(c.plateau_center_mm[2] + c.plateau_ml_mm / 2 for c in comps) - min(

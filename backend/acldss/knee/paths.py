@@ -66,7 +66,7 @@ class PathSet:
 
     @classmethod
     def build(cls, paths: list[list[tuple[str, np.ndarray | None]]], patella: PatellaTrack,
-              wraps: list[Wrap | None] | None = None) -> "PathSet":
+              wraps: list[Wrap | None] | None = None) -> PathSet:
         """``paths``: per element, its points in order as (body, point-or-None); ``wraps``:
         per element, the cylinder its femur-to-tibia segment wraps over, or None."""
         wraps = wraps or [None] * len(paths)
@@ -86,7 +86,7 @@ class PathSet:
         offset = {FEMUR: 0, TIBIA: len(femur), PATELLA: len(femur) + len(tibia)}
         start, end, owner, seg_wrap, used = [], [], [], [], []
         for e, row in enumerate(refs):
-            for (ba, ia), (bb, ib) in zip(row[:-1], row[1:]):
+            for (ba, ia), (bb, ib) in zip(row[:-1], row[1:], strict=True):
                 start.append(offset[ba] + ia)
                 end.append(offset[bb] + ib)
                 owner.append(e)

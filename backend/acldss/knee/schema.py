@@ -237,7 +237,7 @@ class Muscle(Strict):
         bodies = {p.body for p in self.path}
         if "tibia" not in bodies or not bodies & {"femur", "patella"}:
             raise ValueError("path must join the femur (or patella) to the tibia")
-        crossings = sum({a.body, b.body} == {"femur", "tibia"} for a, b in zip(self.path, self.path[1:]))
+        crossings = sum({a.body, b.body} == {"femur", "tibia"} for a, b in zip(self.path, self.path[1:], strict=False))
         if self.wrap is not None and crossings != 1:
             raise ValueError("wrap: the path must have exactly one segment from a femur point to a tibia point")
         return self

@@ -57,7 +57,7 @@ def _check_forces(forces_n) -> list[float]:
     forces = [float(f) for f in forces_n]
     if not forces or any(not np.isfinite(f) or f < 0 for f in forces):
         raise ValueError("forces_n: give non-negative, finite forces in N")
-    if any(b <= a for a, b in zip(forces, forces[1:])):
+    if any(b <= a for a, b in zip(forces, forces[1:], strict=False)):
         raise ValueError("forces_n: forces must increase")
     return forces
 

@@ -12,8 +12,16 @@ from ...jobs import state
 from ...jobs.queue import enqueue
 from ...knee.schema import DEFAULT_MODEL
 from ..deps import audit, current_user, db, owned_patient, paging
-from ..schemas import (CalibrationRequest, JobCreated, LachmanRequest, LachmanTestOut, Page, PatientIn, PatientOut,
-                       PlanRequest)
+from ..schemas import (
+    CalibrationRequest,
+    JobCreated,
+    LachmanRequest,
+    LachmanTestOut,
+    Page,
+    PatientIn,
+    PatientOut,
+    PlanRequest,
+)
 
 router = APIRouter(prefix="/api/v1/patients", tags=["patients"])
 
