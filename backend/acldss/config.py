@@ -29,6 +29,7 @@ class Settings:
     viewer_port: int
     lease_seconds: float
     token_hours: float
+    job_processes: int  # processes one job's engine work may use (huey's process workers may not fork)
 
 
 def _secret(data_dir: Path) -> str:
@@ -54,4 +55,5 @@ def settings() -> Settings:
         viewer_port=int(env.get("ACLDSS_VIEWER_PORT", "8080")),
         lease_seconds=float(env.get("ACLDSS_LEASE_SECONDS", "60")),
         token_hours=float(env.get("ACLDSS_TOKEN_HOURS", "12")),
+        job_processes=int(env.get("ACLDSS_JOB_PROCESSES", "1")),
     )

@@ -8,20 +8,10 @@ from typing import Annotated, Generic, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..calibration.inputs import LachmanTest, Patient
+from ..calibration.inputs import LachmanTest
 from ..planning.candidates import PlanOptions
 
 T = TypeVar("T")
-
-
-class PatientIn(Patient):
-    """A patient record: the engine's Patient with a pseudonymous code; no name is needed
-    (nor wanted), and birth year and sex are required here."""
-
-    code: Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9._-]+$",
-                               description="pseudonymous code: letters, digits, . _ -")]
-    sex: Literal["female", "male", "other"]
-    birth_year: Annotated[int, Field(ge=1900, le=2100)]
 
 
 class PatientOut(BaseModel):

@@ -41,6 +41,16 @@ class Patient(Strict):
     side: Literal["left", "right"] = Field(alias="injured_side", description="the injured knee")
 
 
+class PatientIn(Patient):
+    """A patient record: the engine's Patient with a pseudonymous code; no name is needed
+    (nor wanted), and birth year and sex are required here."""
+
+    code: Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9._-]+$",
+                               description="pseudonymous code: letters, digits, . _ -")]
+    sex: Literal["female", "male", "other"]
+    birth_year: Annotated[int, Field(ge=1900, le=2100)]
+
+
 class MriLengths(Strict):
     acl_length_mm: float | None = None
     pcl_length_mm: float | None = None

@@ -5,6 +5,7 @@ from __future__ import annotations
 from huey import RedisHuey, SqliteHuey
 
 from ..config import settings
+from .run import run_job
 
 
 def _make_huey():
@@ -19,10 +20,11 @@ HUEY = _make_huey()
 
 @HUEY.task(retries=0)
 def execute(job_id: str) -> None:
-    """Run a job; its row says whether it is still ours to run (see state.claim)."""
-    from .run import run_job
-
-    run_job(job_id)
+    """Run a job; its row says whether it is still ours to run (see state.claim), and a
+    transient failure comes back after the delay the job's row set."""
+    delay = run_job(job_id)
+    if delay is not None:
+        enqueue(job_id, delay)
 
 
 def enqueue(job_id: str, delay_s: float = 0.0) -> None:

@@ -11,6 +11,7 @@ import uuid
 
 from ..calibration import calibrate
 from ..calibration.inputs import LachmanTest, MriLengths, Patient
+from ..config import settings
 from ..db.models import Job, KneeModelRow
 from ..db.session import new_session
 from ..knee.equilibrium import ConvergenceError
@@ -26,7 +27,8 @@ log = logging.getLogger("acldss.jobs")
 REPORT_EVERY_S = 0.5
 # engine processes per job; 1 runs the job in the worker's own process (whose huey
 # process workers may not have children); more workers give more throughput instead
-PARALLELISM = int(os.environ.get("ACLDSS_JOB_PROCESSES", "1"))
+def _processes() -> int:
+    return settings().job_processes
 
 
 class Reporter:
@@ -57,7 +59,7 @@ def _calibration(inputs: dict, reporter: Reporter) -> tuple[dict, list[KneeModel
         LachmanTest.model_validate(inputs["injured"]),
         LachmanTest.model_validate(inputs["contralateral"]) if inputs.get("contralateral") else None,
         MriLengths.model_validate(inputs["mri"]) if inputs.get("mri") else None,
-        starts=inputs.get("starts", 8), seed=inputs.get("seed", 0), workers=PARALLELISM,
+        starts=inputs.get("starts", 8), seed=inputs.get("seed", 0), workers=_processes(),
         progress=reporter.progress, cancel=reporter.cancel)
     models = []
     for kind, spec in (("calibrated", result.injured), ("intact_twin", result.intact_twin)):
@@ -71,7 +73,7 @@ def _calibration(inputs: dict, reporter: Reporter) -> tuple[dict, list[KneeModel
 def _plan(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
     injured = compile_model(loads_spec(inputs["injured_model"]))
     intact = compile_model(loads_spec(inputs["intact_model"]))
-    result = plan(injured, intact, PlanOptions.model_validate(inputs["options"]), workers=PARALLELISM,
+    result = plan(injured, intact, PlanOptions.model_validate(inputs["options"]), workers=_processes(),
                   progress=reporter.progress, cancel=reporter.cancel)
     result["models"] = {"injured": injured.content_hash, "intact_twin": intact.content_hash}
     return result, []
@@ -103,12 +105,13 @@ def _report(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
 RUNNERS = {"calibration": _calibration, "plan": _plan, "lachman": _lachman, "report": _report}
 
 
-def run_job(job_id: str) -> None:
-    from .queue import enqueue
-
+def run_job(job_id: str) -> float | None:
+    """Run a claimed job to its end; returns the delay (s) after which it is to be tried
+    again (a transient failure with retries left), else None.  The queue re-enqueues it,
+    so that this module needs nothing of the queue."""
     worker = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:6]}"
     if not state.claim(job_id, worker):
-        return  # taken, cancelled, finished, or not yet due: the row says which
+        return None  # taken, cancelled, finished, or not yet due: the row says which
     with new_session() as session:
         job = session.get(Job, job_id)
         kind, inputs = job.kind, job.inputs
@@ -127,6 +130,5 @@ def run_job(job_id: str) -> None:
         log.info("job %s failed: %s", job_id, type(err).__name__)
     except Exception as err:  # a transient failure: database, disk, memory
         log.exception("job %s: %s", job_id, type(err).__name__)
-        delay = state.finish_unsuccessfully(job_id, worker, "failed", f"{type(err).__name__}: {err}", retry=True)
-        if delay is not None:
-            enqueue(job_id, delay)
+        return state.finish_unsuccessfully(job_id, worker, "failed", f"{type(err).__name__}: {err}", retry=True)
+    return None

@@ -17,9 +17,8 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from ..api.schemas import PatientIn
 from ..calibration import calibrate
-from ..calibration.inputs import LachmanTest, MriLengths
+from ..calibration.inputs import LachmanTest, MriLengths, PatientIn
 from ..knee.equilibrium import ConvergenceError
 from ..knee.model import compile_model
 from ..knee.schema import DEFAULT_MODEL, ModelFileError, load_spec

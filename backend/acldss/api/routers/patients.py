@@ -6,7 +6,7 @@ from fastapi import APIRouter, Depends, Header, HTTPException, Response, status
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from ...calibration.inputs import LachmanTest, MriLengths
+from ...calibration.inputs import LachmanTest, MriLengths, PatientIn
 from ...db.models import Job, KneeModelRow, LachmanTestRow, MriRow, Patient, Result, User
 from ...jobs import state
 from ...jobs.queue import enqueue
@@ -18,7 +18,6 @@ from ..schemas import (
     LachmanRequest,
     LachmanTestOut,
     Page,
-    PatientIn,
     PatientOut,
     PlanRequest,
 )

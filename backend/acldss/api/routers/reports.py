@@ -15,7 +15,7 @@ from fastapi import APIRouter, Depends, HTTPException, Response, status
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from ...calibration.inputs import MriLengths
+from ...calibration.inputs import MriLengths, PatientIn
 from ...db.models import Job, MriRow, Result, User
 from ...jobs import state
 from ...jobs.queue import enqueue
@@ -23,7 +23,7 @@ from ...reports.batch import SUMMARY_COLUMNS
 from ...reports.content import report_content
 from ...reports.render import write_html, write_pdf
 from ..deps import audit, current_user, db, owned_patient
-from ..schemas import JobCreated, PatientIn, ReportBatchRequest
+from ..schemas import JobCreated, ReportBatchRequest
 from .patients import _latest, _test, latest_finished
 
 router = APIRouter(tags=["reports"])
