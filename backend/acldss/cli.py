@@ -190,11 +190,8 @@ def cmd_migrate(args) -> int:
 
 
 def cmd_user_create(args) -> int:
-    from sqlalchemy import select
-
-    from .api.security import hash_password
+    from .db.accounts import UsernameTaken, create_user
     from .db.migrate import upgrade
-    from .db.models import User
     from .db.session import new_session
 
     password = sys.stdin.readline().rstrip("\n")
@@ -202,11 +199,12 @@ def cmd_user_create(args) -> int:
         print("error: password: give at least 8 characters on standard input", file=sys.stderr)
         return 2
     upgrade()
-    with new_session() as session, session.begin():
-        if session.scalar(select(User).where(User.username == args.username)) is not None:
-            print(f"error: username: {args.username!r} is taken", file=sys.stderr)
-            return 2
-        session.add(User(username=args.username, password_hash=hash_password(password), role=args.role))
+    try:
+        with new_session() as session, session.begin():
+            create_user(session, args.username, password, args.role)
+    except UsernameTaken as err:
+        print(f"error: username: {err}", file=sys.stderr)
+        return 2
     print(f"created {args.role} {args.username}")
     return 0
 

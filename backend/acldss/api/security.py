@@ -1,4 +1,4 @@
-"""Passwords (argon2) and bearer tokens (random, stored only as a keyed hash)."""
+"""Bearer tokens (random, stored only as a keyed hash); passwords are db.accounts'."""
 
 from __future__ import annotations
 
@@ -6,23 +6,7 @@ import hashlib
 import hmac
 import secrets
 
-from argon2 import PasswordHasher
-from argon2.exceptions import InvalidHashError, VerificationError
-
 from ..config import settings
-
-_hasher = PasswordHasher()
-
-
-def hash_password(password: str) -> str:
-    return _hasher.hash(password)
-
-
-def verify_password(password_hash: str, password: str) -> bool:
-    try:
-        return _hasher.verify(password_hash, password)
-    except (VerificationError, InvalidHashError):
-        return False
 
 
 def token_hash(token: str) -> str:

@@ -11,9 +11,9 @@ from datetime import date as Date
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from ..knee.schema import ModelFileError
+from ..knee.schema import ClosedModel, ModelFileError
 
 CSV_COLUMNS = ("force_n", "anterior_translation_mm")
 
@@ -24,11 +24,7 @@ MRI_LIMITS_MM = {"acl_length_mm": (11.5, 82.0), "pcl_length_mm": (16.0, 76.0),
                  "mcl_length_mm": (30.0, 254.0), "lcl_length_mm": (25.0, 120.0)}
 
 
-class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
-class Patient(Strict):
+class Patient(ClosedModel):
     """The body size and side the model is personalised to.  ``side`` is the injured knee;
     the API calls it ``injured_side``, and either name is accepted."""
 
@@ -51,7 +47,7 @@ class PatientIn(Patient):
     birth_year: Annotated[int, Field(ge=1900, le=2100)]
 
 
-class MriLengths(Strict):
+class MriLengths(ClosedModel):
     acl_length_mm: float | None = None
     pcl_length_mm: float | None = None
     mcl_length_mm: float | None = None
@@ -67,12 +63,12 @@ class MriLengths(Strict):
         return self
 
 
-class LachmanPoint(Strict):
+class LachmanPoint(ClosedModel):
     force_n: Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
     anterior_translation_mm: Annotated[float, Field(ge=0.0, le=40.0, allow_inf_nan=False)]
 
 
-class LachmanTest(Strict):
+class LachmanTest(ClosedModel):
     device: Literal["KT-1000", "KT-2000", "Rolimeter", "other", "unspecified"] = "unspecified"
     flexion_deg: Annotated[float, Field(ge=0.0, le=120.0, allow_inf_nan=False)] = 25.0
     knee: Literal["injured", "contralateral"] = "injured"

@@ -27,7 +27,15 @@ TRANSLATIONS = ("anterior", "superior", "lateral")
 
 MAX_REFERENCE_STRAIN = 0.5  # a bundle 50 % beyond its zero-load length at extension is no ligament
 
-class Strict(BaseModel):
+class ClosedModel(BaseModel):
+    """Refuses unknown fields: a misspelt key is an error, never silently ignored."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class SpecPart(ClosedModel):
+    """A part of a model file: closed, frozen (a compiled model is never edited) and finite."""
+
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     @field_validator("*", mode="after")
@@ -39,7 +47,7 @@ class Strict(BaseModel):
         return value
 
 
-class ReferenceSubject(Strict):
+class ReferenceSubject(SpecPart):
     """The body size the generic geometry stands for (scaling starts from it)."""
 
     height_m: Positive
@@ -47,7 +55,7 @@ class ReferenceSubject(Strict):
     source: str = ""
 
 
-class Tibia(Strict):
+class Tibia(SpecPart):
     """Tibia with the shank and foot rigidly attached (ankle held neutral)."""
 
     mass_kg: Positive
@@ -58,7 +66,7 @@ class Tibia(Strict):
     source: str = ""
 
 
-class Coordinate(Strict):
+class Coordinate(SpecPart):
     name: str
     range: Annotated[list[float], Field(min_length=2, max_length=2)]
     unit: Literal["deg", "mm"]
@@ -71,7 +79,7 @@ class Coordinate(Strict):
         return self
 
 
-class Joint(Strict):
+class Joint(SpecPart):
     coordinates: list[Coordinate]
     reference_pose: str = "all six coordinates zero: full extension"
 
@@ -87,7 +95,7 @@ class Joint(Strict):
         return self
 
 
-class PathPoint(Strict):
+class PathPoint(SpecPart):
     body: Literal["femur", "tibia", "patella"]
     point_mm: Vec3 | None = Field(default=None, description="in the body's frame; none for the patella")
 
@@ -98,7 +106,7 @@ class PathPoint(Strict):
         return self
 
 
-class Bundle(Strict):
+class Bundle(SpecPart):
     """A ligament bundle (or graft): a Blankevoort 1991 spring along a path."""
 
     name: str
@@ -121,7 +129,7 @@ class Bundle(Strict):
         return via
 
 
-class MeniscalHorn(Strict):
+class MeniscalHorn(SpecPart):
     """A meniscus' horn as a wedge of elastic foundation on the plateau's rim: a sector of
     the rim centred on the plateau's posterior (or anterior) point, ``width_mm`` inward
     from the rim, rising from ``inner_height_mm`` at its free edge to ``rim_height_mm`` at
@@ -140,7 +148,7 @@ class MeniscalHorn(Strict):
     source: str = ""
 
 
-class CondyleFacet(Strict):
+class CondyleFacet(SpecPart):
     """A second sphere of the same condyle: the medial condyle's distal "extension facet",
     of a larger radius than its posterior "flexion facet" (Iwaki, Pinskerova & Freeman
     2000), which stands proud of the flexion sphere only distally and anteriorly, so the
@@ -152,7 +160,7 @@ class CondyleFacet(Strict):
     source: str = ""
 
 
-class Compartment(Strict):
+class Compartment(SpecPart):
     """One tibiofemoral compartment: a spherical condyle on a sloped, dished plateau."""
 
     name: str
@@ -183,7 +191,7 @@ class Compartment(Strict):
         return self
 
 
-class Contact(Strict):
+class Contact(SpecPart):
     law: Literal["linear", "nonlinear"] = "linear"
     youngs_modulus_mpa: Positive
     poisson_ratio: Annotated[float, Field(ge=0, lt=0.5)]
@@ -193,7 +201,7 @@ class Contact(Strict):
     source: str = ""
 
 
-class Patella(Strict):
+class Patella(SpecPart):
     """The patella as a point moving on a circle about a femoral axis parallel to z.
 
     Not a body: its angle is a fixed fraction of knee flexion, as OpenSim's gait models
@@ -207,7 +215,7 @@ class Patella(Strict):
     source: str = ""
 
 
-class WrapCylinder(Strict):
+class WrapCylinder(SpecPart):
     """A cylinder fixed to the femur, axis along its medio-lateral z, over which the path's
     femur-to-tibia segment wraps where the straight line would cut it (OpenSim's
     WrapCylinder): the hamstrings and gastrocnemius over the posterior condyles."""
@@ -219,7 +227,7 @@ class WrapCylinder(Strict):
     source: str = ""
 
 
-class Muscle(Strict):
+class Muscle(SpecPart):
     """Hill-type musculotendon unit, rigid tendon, Thelen 2003 force-length curves."""
 
     name: str
@@ -243,19 +251,19 @@ class Muscle(Strict):
         return self
 
 
-class Landmarks(Strict):
+class Landmarks(SpecPart):
     """Named tibial points for loads and measurements (tibia frame)."""
 
     lachman_load_mm: Vec3 = Field(description="posterior proximal tibia, where the examiner pulls")
     arthrometer_mm: Vec3 = Field(description="tibial tubercle, where a KT-1000 reads translation")
 
 
-class Gravity(Strict):
+class Gravity(SpecPart):
     orientation: str = "supine"
     vector_m_per_s2: Vec3 = Field(description="gravity in the femur frame")
 
 
-class Provenance(Strict):
+class Provenance(SpecPart):
     """Where a calibrated model came from: enough to reproduce it."""
 
     acldss_version: str
@@ -267,7 +275,7 @@ class Provenance(Strict):
     rms_mm: float
 
 
-class KneeSpec(Strict):
+class KneeSpec(SpecPart):
     schema_version: Literal[1]
     name: str
     side: Literal["right", "left"]

@@ -14,7 +14,9 @@ import json
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from ..knee.schema import ClosedModel
 
 # Graft stiffness, N/mm.  The first two as reference-data.md section 6 lists them
 # ("widely cited; verify before use"; e.g. Noyes et al. 1984 for the patellar tendon,
@@ -28,18 +30,14 @@ Offset2 = Annotated[list[float], Field(min_length=2, max_length=2)]
 Offset3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
-class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
-class Pretension(Strict):
+class Pretension(ClosedModel):
     """The graft pulled to ``pretension_n`` and fixed with the knee at ``fixation_flexion_deg``."""
 
     pretension_n: Annotated[float, Field(ge=0.0, le=400.0)]
     fixation_flexion_deg: Annotated[float, Field(ge=0.0, le=90.0)] = 30.0
 
 
-class RestingLength(Strict):
+class RestingLength(ClosedModel):
     """The graft's zero-load length as a change (%) from that of the native bundle it
     replaces (Figure 3.4's resting-length variation); negative is tighter."""
 
@@ -58,7 +56,7 @@ Kind = Literal["single", "double", "am_augmentation"]
 ID_PREFIX = {"single": "sb", "double": "db", "am_augmentation": "am"}
 
 
-class PlanOptions(Strict):
+class PlanOptions(ClosedModel):
     bundles: list[Kind] = Field(
         default_factory=lambda: ["single", "double"], min_length=1,
         description="single: one graft at the anteromedial attachments; double: two, at both bundles'; "
@@ -101,7 +99,7 @@ class PlanOptions(Strict):
         return out
 
 
-class Candidate(Strict):
+class Candidate(ClosedModel):
     id: str
     bundles: Kind
     tibial_offset_mm: Offset2

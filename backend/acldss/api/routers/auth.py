@@ -10,10 +10,11 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from ...config import settings
+from ...db.accounts import UsernameTaken, create_user, verify_password
 from ...db.models import Token, User, now
 from ..deps import admin, current_user, db
 from ..schemas import ApiKeyIn, TokenOut, UserIn, UserOut
-from ..security import hash_password, new_token, verify_password
+from ..security import new_token
 
 router = APIRouter(prefix="/api/v1", tags=["auth"])
 
@@ -44,10 +45,9 @@ async def me(user: User = Depends(current_user)):
 
 
 @router.post("/users", response_model=UserOut, status_code=201)
-def create_user(body: UserIn, _: User = Depends(admin), session: Session = Depends(db)):
-    if session.scalar(select(User).where(User.username == body.username)) is not None:
-        raise HTTPException(status.HTTP_409_CONFLICT, f"username {body.username!r} is taken")
-    user = User(username=body.username, password_hash=hash_password(body.password), role=body.role)
-    session.add(user)
-    session.flush()
+def post_user(body: UserIn, _: User = Depends(admin), session: Session = Depends(db)):
+    try:
+        user = create_user(session, body.username, body.password, body.role)
+    except UsernameTaken as err:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(err)) from None
     return UserOut(id=user.id, username=user.username, role=user.role)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 from fastapi import APIRouter, Depends, HTTPException, Response
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -15,6 +17,16 @@ router = APIRouter(prefix="/api/v1/models", tags=["models"])
 TOML = "application/toml"
 
 
+@lru_cache(maxsize=4)
+def _generic_hash(modified_ns: int) -> str:
+    """The generic knee's content hash, compiled once per version of its file."""
+    return load_model().content_hash
+
+
+def generic_hash() -> str:
+    return _generic_hash(DEFAULT_MODEL.stat().st_mtime_ns)
+
+
 def _visible(session: Session, user: User):
     query = select(KneeModelRow)
     if user.role != "admin":
@@ -24,9 +36,8 @@ def _visible(session: Session, user: User):
 
 @router.get("")
 async def list_models(user: User = Depends(current_user), session: Session = Depends(db)):
-    generic = load_model()
-    items = [{"content_hash": generic.content_hash, "kind": "generic", "patient_id": None,
-              "url": f"/api/v1/models/{generic.content_hash}"}]
+    generic = generic_hash()
+    items = [{"content_hash": generic, "kind": "generic", "patient_id": None, "url": f"/api/v1/models/{generic}"}]
     for row in session.scalars(_visible(session, user).order_by(KneeModelRow.id)).all():
         items.append({"content_hash": row.content_hash, "kind": row.kind, "patient_id": row.patient_id,
                       "job_id": row.job_id, "created_at": row.created_at, "url": f"/api/v1/models/{row.content_hash}"})
@@ -35,7 +46,7 @@ async def list_models(user: User = Depends(current_user), session: Session = Dep
 
 @router.get("/{content_hash}")
 async def download_model(content_hash: str, user: User = Depends(current_user), session: Session = Depends(db)):
-    if content_hash == load_model().content_hash:
+    if content_hash == generic_hash():
         return Response(DEFAULT_MODEL.read_text(), media_type=TOML)
     row = session.scalar(_visible(session, user).where(KneeModelRow.content_hash == content_hash).limit(1))
     if row is None:
