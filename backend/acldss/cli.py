@@ -408,7 +408,7 @@ def parser() -> argparse.ArgumentParser:
     user = sub.add_parser("user", help="accounts").add_subparsers(dest="action", required=True)
     create = user.add_parser("create", help="make a user; the password is read from standard input")
     create.add_argument("--username", required=True)
-    create.add_argument("--role", choices=["admin", "clinician"], required=True)
+    create.add_argument("--role", choices=["admin", "clinician"], required=True)  # db.models.Role
     create.set_defaults(func=cmd_user_create)
 
     cal = sub.add_parser("calibrate", help="fit the knee to a patient's Lachman test (eq. 3.7)")

@@ -10,7 +10,7 @@ from fastapi.security import OAuth2PasswordBearer
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from ..db.models import AuditEntry, Patient, Token, User, as_utc, now
+from ..db.models import AuditEntry, Patient, Role, Token, TokenKind, User, as_utc, now
 from ..db.session import new_session
 from .security import token_hash
 
@@ -44,7 +44,7 @@ async def current_user(token: str | None = Depends(oauth2), session: Session = D
     cached = _tokens.get(digest)
     if cached is None or time.monotonic() - cached[2] > TOKEN_CACHE_S:
         row = session.scalar(select(Token).where(Token.token_hash == digest,
-                                                 Token.kind.in_(("session", "api_key"))))
+                                                 Token.kind.in_((TokenKind.SESSION, TokenKind.API_KEY))))
         user = None if row is None else session.get(User, row.user_id)
         if user is None:
             raise unauthorized
@@ -58,7 +58,7 @@ async def current_user(token: str | None = Depends(oauth2), session: Session = D
 
 
 async def admin(user: User = Depends(current_user)) -> User:
-    if user.role != "admin":
+    if user.role != Role.ADMIN:
         raise HTTPException(status.HTTP_403_FORBIDDEN, "only an admin may do this")
     return user
 
@@ -72,7 +72,7 @@ def owned_patient(session: Session, user: User, patient_id: int) -> Patient:
     """The patient if this user may see it; 404 otherwise, so that another clinician's
     patients do not even show that they exist."""
     patient = session.get(Patient, patient_id)
-    if patient is None or (user.role != "admin" and patient.owner_id != user.id):
+    if patient is None or (user.role != Role.ADMIN and patient.owner_id != user.id):
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no patient {patient_id}")
     return patient
 

@@ -9,6 +9,7 @@ from typing import Annotated, Generic, Literal, TypeVar
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..calibration.inputs import LachmanTest
+from ..db.models import Role
 from ..planning.candidates import PlanOptions
 
 T = TypeVar("T")
@@ -81,7 +82,7 @@ class UserIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     username: Annotated[str, Field(min_length=3, max_length=64, pattern=r"^[A-Za-z0-9._-]+$")]
     password: Annotated[str, Field(min_length=8, max_length=256)]
-    role: Literal["clinician", "admin"] = "clinician"
+    role: Role = Role.CLINICIAN
 
 
 class UserOut(BaseModel):

@@ -4,9 +4,36 @@ their jobs; everything that reads or writes it leaves an audit row."""
 from __future__ import annotations
 
 from datetime import UTC, date, datetime
+from enum import StrEnum
 
 from sqlalchemy import JSON, Date, DateTime, Float, ForeignKey, Integer, String, Text, UniqueConstraint
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+
+class JobStatus(StrEnum):
+    QUEUED = "queued"
+    RUNNING = "running"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+
+
+class JobKind(StrEnum):
+    CALIBRATION = "calibration"
+    PLAN = "plan"
+    LACHMAN = "lachman"
+    REPORT = "report"
+
+
+class Role(StrEnum):
+    CLINICIAN = "clinician"
+    ADMIN = "admin"
+
+
+class TokenKind(StrEnum):
+    SESSION = "session"  # a log-in; expires
+    API_KEY = "api_key"  # for scripts; until revoked
+    VIEWER = "viewer"  # one plan's 3D viewer for 30 minutes; never an API credential
 
 
 def now() -> datetime:

@@ -12,7 +12,7 @@ import uuid
 from ..calibration import calibrate
 from ..calibration.inputs import LachmanTest, MriLengths, Patient
 from ..config import settings
-from ..db.models import Job, KneeModelRow
+from ..db.models import Job, JobKind, JobStatus, KneeModelRow
 from ..db.session import new_session
 from ..knee.equilibrium import ConvergenceError
 from ..knee.model import compile_model
@@ -102,7 +102,7 @@ def _report(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
     return {"summary": row, "files": files}, []
 
 
-RUNNERS = {"calibration": _calibration, "plan": _plan, "lachman": _lachman, "report": _report}
+RUNNERS = {JobKind.CALIBRATION: _calibration, JobKind.PLAN: _plan, JobKind.LACHMAN: _lachman, JobKind.REPORT: _report}
 
 
 def run_job(job_id: str) -> float | None:
@@ -124,11 +124,11 @@ def run_job(job_id: str) -> float | None:
     except state.JobLost:
         log.warning("job %s: lease lost; another worker owns it now", job_id)
     except Cancelled:
-        state.finish_unsuccessfully(job_id, worker, "cancelled", "cancelled at the user's request", retry=False)
+        state.finish_unsuccessfully(job_id, worker, JobStatus.CANCELLED, "cancelled at the user's request", retry=False)
     except (ValueError, ModelFileError, ConvergenceError) as err:  # the inputs', not the machine's
-        state.finish_unsuccessfully(job_id, worker, "failed", str(err), retry=False)
+        state.finish_unsuccessfully(job_id, worker, JobStatus.FAILED, str(err), retry=False)
         log.info("job %s failed: %s", job_id, type(err).__name__)
     except Exception as err:  # a transient failure: database, disk, memory
         log.exception("job %s: %s", job_id, type(err).__name__)
-        return state.finish_unsuccessfully(job_id, worker, "failed", f"{type(err).__name__}: {err}", retry=True)
+        return state.finish_unsuccessfully(job_id, worker, JobStatus.FAILED, f"{type(err).__name__}: {err}", retry=True)
     return None

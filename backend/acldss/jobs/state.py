@@ -11,7 +11,7 @@ from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from ..config import settings
-from ..db.models import Job, KneeModelRow, Result, now
+from ..db.models import Job, JobStatus, KneeModelRow, Result, now
 from ..db.session import new_session
 
 RETRY_BACKOFF_S = (5.0, 30.0, 120.0)
@@ -30,15 +30,15 @@ def create(session: Session, kind: str, owner_id: int, patient_id: int | None, i
         if existing is not None:
             return existing, False
     job = Job(id=uuid.uuid4().hex, kind=kind, owner_id=owner_id, patient_id=patient_id, inputs=inputs,
-              idempotency_key=idempotency_key, status="queued", progress=0.0, message="queued", attempts=0)
+              idempotency_key=idempotency_key, status=JobStatus.QUEUED, progress=0.0, message="queued", attempts=0)
     session.add(job)
     return job, True
 
 
 def queue_position(session: Session, job: Job) -> int | None:
-    if job.status != "queued":
+    if job.status != JobStatus.QUEUED:
         return None
-    ahead = session.scalar(select(func.count()).select_from(Job).where(Job.status == "queued",
+    ahead = session.scalar(select(func.count()).select_from(Job).where(Job.status == JobStatus.QUEUED,
                                                                      Job.created_at < job.created_at))
     return int(ahead) + 1
 
@@ -48,9 +48,9 @@ def claim(job_id: str, worker_id: str) -> bool:
     with new_session() as session, session.begin():
         t = now()
         result = session.execute(
-            update(Job).where(Job.id == job_id, Job.status == "queued",
+            update(Job).where(Job.id == job_id, Job.status == JobStatus.QUEUED,
                               (Job.not_before.is_(None)) | (Job.not_before <= t), Job.attempts < Job.max_attempts)
-            .values(status="running", worker_id=worker_id, attempts=Job.attempts + 1, started_at=t,
+            .values(status=JobStatus.RUNNING, worker_id=worker_id, attempts=Job.attempts + 1, started_at=t,
                     lease_expires_at=t + timedelta(seconds=lease), message="started"))
         return result.rowcount == 1
 
@@ -61,7 +61,7 @@ def renew(job_id: str, worker_id: str, progress: float, message: str) -> bool:
     with new_session() as session, session.begin():
         t = now()
         result = session.execute(
-            update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == "running")
+            update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == JobStatus.RUNNING)
             .values(progress=progress, message=message[:200],
                     lease_expires_at=t + timedelta(seconds=settings().lease_seconds)))
         if result.rowcount != 1:
@@ -73,8 +73,8 @@ def succeed(job_id: str, worker_id: str, data: dict, models: list[KneeModelRow] 
     """The result, its model files and the status change, in one transaction."""
     with new_session() as session, session.begin():
         result = session.execute(
-            update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == "running")
-            .values(status="succeeded", progress=1.0, message="done", finished_at=now(), lease_expires_at=None))
+            update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == JobStatus.RUNNING)
+            .values(status=JobStatus.SUCCEEDED, progress=1.0, message="done", finished_at=now(), lease_expires_at=None))
         if result.rowcount != 1:
             raise JobLost(job_id)
         session.add(Result(job_id=job_id, data=data))
@@ -88,11 +88,11 @@ def finish_unsuccessfully(job_id: str, worker_id: str, status: str, error: str, 
     a backoff, whose length is returned."""
     with new_session() as session, session.begin():
         job = session.get(Job, job_id, with_for_update=True)
-        if job is None or job.worker_id != worker_id or job.status != "running":
+        if job is None or job.worker_id != worker_id or job.status != JobStatus.RUNNING:
             raise JobLost(job_id)
         if retry and job.attempts < job.max_attempts:
             delay = RETRY_BACKOFF_S[min(job.attempts - 1, len(RETRY_BACKOFF_S) - 1)]
-            job.status, job.worker_id, job.lease_expires_at = "queued", None, None
+            job.status, job.worker_id, job.lease_expires_at = JobStatus.QUEUED, None, None
             job.not_before, job.error = now() + timedelta(seconds=delay), error
             job.message = f"attempt {job.attempts} failed; retrying in {delay:g} s"
             return delay
@@ -103,9 +103,9 @@ def finish_unsuccessfully(job_id: str, worker_id: str, status: str, error: str, 
 
 def request_cancel(session: Session, job: Job) -> None:
     """A queued job is cancelled at once; a running one when its worker next reports."""
-    if job.status == "queued":
-        job.status, job.message, job.finished_at = "cancelled", "cancelled", now()
-    elif job.status == "running":
+    if job.status == JobStatus.QUEUED:
+        job.status, job.message, job.finished_at = JobStatus.CANCELLED, "cancelled", now()
+    elif job.status == JobStatus.RUNNING:
         job.cancel_requested = True
         job.message = "cancelling"
 
@@ -115,15 +115,15 @@ def reap() -> list[str]:
     used their attempts; returns the ids to enqueue again."""
     with new_session() as session, session.begin():
         t = now()
-        expired = session.scalars(select(Job).where(Job.status == "running", Job.lease_expires_at < t)
+        expired = session.scalars(select(Job).where(Job.status == JobStatus.RUNNING, Job.lease_expires_at < t)
                                   .with_for_update(skip_locked=True)).all()
         again = []
         for job in expired:
             job.worker_id, job.lease_expires_at = None, None
             if job.attempts >= job.max_attempts:
-                job.status, job.finished_at = "failed", t
+                job.status, job.finished_at = JobStatus.FAILED, t
                 job.error = f"the worker running it was lost {job.attempts} times"
             else:
-                job.status, job.message = "queued", "re-queued: its worker stopped answering"
+                job.status, job.message = JobStatus.QUEUED, "re-queued: its worker stopped answering"
                 again.append(job.id)
         return again

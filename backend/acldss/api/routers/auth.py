@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 
 from ...config import settings
 from ...db.accounts import UsernameTaken, create_user, verify_password
-from ...db.models import Token, User, now
+from ...db.models import Token, TokenKind, User, now
 from ..deps import admin, current_user, db
 from ..schemas import ApiKeyIn, TokenOut, UserIn, UserOut
 from ..security import new_token
@@ -26,7 +26,7 @@ def login(form: OAuth2PasswordRequestForm = Depends(), session: Session = Depend
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, "wrong username or password",
                             headers={"WWW-Authenticate": "Bearer"})
     token, digest = new_token("s")
-    session.add(Token(user_id=user.id, token_hash=digest, kind="session",
+    session.add(Token(user_id=user.id, token_hash=digest, kind=TokenKind.SESSION,
                       expires_at=now() + timedelta(hours=settings().token_hours)))
     return TokenOut(access_token=token)
 
@@ -35,7 +35,7 @@ def login(form: OAuth2PasswordRequestForm = Depends(), session: Session = Depend
 async def create_api_key(body: ApiKeyIn, user: User = Depends(current_user), session: Session = Depends(db)):
     """A key for scripts, shown once; it does not expire until deleted."""
     token, digest = new_token("k")
-    session.add(Token(user_id=user.id, token_hash=digest, kind="api_key", name=body.name))
+    session.add(Token(user_id=user.id, token_hash=digest, kind=TokenKind.API_KEY, name=body.name))
     return TokenOut(access_token=token)
 
 

@@ -2,26 +2,23 @@
 
 from __future__ import annotations
 
-from typing import Literal
-
 from fastapi import APIRouter, Depends, HTTPException, Query, status
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from ...db.models import Job, Result, User
+from ...db.models import Job, JobKind, JobStatus, Result, Role, User
 from ...jobs import state
 from ..deps import current_user, db, paging
 from ..schemas import JobOut, Page
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
 # kinds whose results are read under their patient; the others at /jobs/{id}/result
-PATIENT_RESULTS = {"calibration": "calibrations", "plan": "plans"}
-Status = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+PATIENT_RESULTS = {JobKind.CALIBRATION: "calibrations", JobKind.PLAN: "plans"}
 
 
 def job_out(session: Session, job: Job) -> JobOut:
     result_url = None
-    if job.status == "succeeded":
+    if job.status == JobStatus.SUCCEEDED:
         result_url = (f"/api/v1/patients/{job.patient_id}/{PATIENT_RESULTS[job.kind]}/{job.id}"
                       if job.kind in PATIENT_RESULTS else f"/api/v1/jobs/{job.id}/result")
     return JobOut(id=job.id, kind=job.kind, status=job.status, progress=job.progress, message=job.message,
@@ -32,18 +29,18 @@ def job_out(session: Session, job: Job) -> JobOut:
 
 def _owned(session: Session, user: User, job_id: str) -> Job:
     job = session.get(Job, job_id)
-    if job is None or (user.role != "admin" and job.owner_id != user.id):
+    if job is None or (user.role != Role.ADMIN and job.owner_id != user.id):
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no job {job_id}")
     return job
 
 
 @router.get("", response_model=Page[JobOut])
-async def list_jobs(wanted: Status | None = Query(default=None, alias="status"),
+async def list_jobs(wanted: JobStatus | None = Query(default=None, alias="status"),
                     page: tuple[int, int] = Depends(paging), user: User = Depends(current_user),
                     session: Session = Depends(db)):
     offset, limit = page
     query = select(Job)
-    if user.role != "admin":
+    if user.role != Role.ADMIN:
         query = query.where(Job.owner_id == user.id)
     if wanted:
         query = query.where(Job.status == wanted)
@@ -68,6 +65,6 @@ async def cancel_job(job_id: str, user: User = Depends(current_user), session: S
 @router.get("/{job_id}/result")
 async def read_result(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
     job = _owned(session, user, job_id)
-    if job.status != "succeeded":
+    if job.status != JobStatus.SUCCEEDED:
         raise HTTPException(status.HTTP_409_CONFLICT, f"the job is {job.status}")
     return session.scalar(select(Result.data).where(Result.job_id == job_id))

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Depends, HTTPException, Response
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from ...db.models import KneeModelRow, Patient, User
+from ...db.models import KneeModelRow, Patient, Role, User
 from ...knee.model import load_model
 from ...knee.schema import DEFAULT_MODEL
 from ..deps import audit, current_user, db
@@ -29,7 +29,7 @@ def generic_hash() -> str:
 
 def _visible(session: Session, user: User):
     query = select(KneeModelRow)
-    if user.role != "admin":
+    if user.role != Role.ADMIN:
         query = query.join(Patient, Patient.id == KneeModelRow.patient_id).where(Patient.owner_id == user.id)
     return query
 

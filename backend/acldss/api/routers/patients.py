@@ -7,7 +7,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from ...calibration.inputs import LachmanTest, MriLengths, PatientIn
-from ...db.models import Job, KneeModelRow, LachmanTestRow, MriRow, Patient, Result, User
+from ...db.models import Job, JobKind, JobStatus, KneeModelRow, LachmanTestRow, MriRow, Patient, Result, Role, User
 from ...jobs import state
 from ...jobs.queue import enqueue
 from ...knee.schema import DEFAULT_MODEL
@@ -56,7 +56,7 @@ async def list_patients(code: str | None = None, page: tuple[int, int] = Depends
                         user: User = Depends(current_user), session: Session = Depends(db)):
     offset, limit = page
     query = select(Patient)
-    if user.role != "admin":
+    if user.role != Role.ADMIN:
         query = query.where(Patient.owner_id == user.id)
     if code:
         query = query.where(Patient.code.contains(code, autoescape=True))
@@ -186,7 +186,7 @@ async def start_calibration(patient_id: int, response: Response, body: Calibrati
         "mri": None if mri is None else {k: getattr(mri, k) for k in MriLengths.model_fields},
         "starts": body.starts, "seed": body.seed,
     }
-    return _start(session, user, "calibration", patient_id, inputs, idempotency_key, response)
+    return _start(session, user, JobKind.CALIBRATION, patient_id, inputs, idempotency_key, response)
 
 
 def _jobs_of(session, patient_id, kind) -> list[Job]:
@@ -198,13 +198,13 @@ def _result(session, patient_id, kind, job_id) -> dict:
     job = session.get(Job, job_id)
     if job is None or job.patient_id != patient_id or job.kind != kind:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no {kind} {job_id} for patient {patient_id}")
-    if job.status != "succeeded":
+    if job.status != JobStatus.SUCCEEDED:
         raise HTTPException(status.HTTP_409_CONFLICT, f"the {kind} is {job.status}; see /api/v1/jobs/{job_id}")
     return session.scalar(select(Result.data).where(Result.job_id == job_id))
 
 
 def latest_finished(session, patient_id, kind) -> Job | None:
-    return next((j for j in _jobs_of(session, patient_id, kind) if j.status == "succeeded"), None)
+    return next((j for j in _jobs_of(session, patient_id, kind) if j.status == JobStatus.SUCCEEDED), None)
 
 
 def _job_list(session, user, patient_id, kind) -> dict:
@@ -212,14 +212,14 @@ def _job_list(session, user, patient_id, kind) -> dict:
     owned_patient(session, user, patient_id)
     audit(session, user, "read", f"{kind}s", None, patient_id)
     items = [{"job_id": j.id, "status": j.status, "created_at": j.created_at, "finished_at": j.finished_at,
-              "result_url": f"/api/v1/patients/{patient_id}/{kind}s/{j.id}" if j.status == "succeeded" else None}
+              "result_url": f"/api/v1/patients/{patient_id}/{kind}s/{j.id}" if j.status == JobStatus.SUCCEEDED else None}
              for j in _jobs_of(session, patient_id, kind)]
     return {"items": items, "total": len(items), "offset": 0, "limit": len(items)}
 
 
 @router.get("/{patient_id}/calibrations")
 async def list_calibrations(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
-    return _job_list(session, user, patient_id, "calibration")
+    return _job_list(session, user, patient_id, JobKind.CALIBRATION)
 
 
 @router.get("/{patient_id}/calibrations/{job_id}")
@@ -227,12 +227,12 @@ async def read_calibration(patient_id: int, job_id: str, user: User = Depends(cu
                            session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     audit(session, user, "read", "calibration", job_id, patient_id)
-    return _result(session, patient_id, "calibration", job_id)
+    return _result(session, patient_id, JobKind.CALIBRATION, job_id)
 
 
 def _calibrated_models(session, patient_id, job_id) -> dict[str, KneeModelRow]:
     if job_id is None:
-        job = latest_finished(session, patient_id, "calibration")
+        job = latest_finished(session, patient_id, JobKind.CALIBRATION)
         if job is None:
             raise _unprocessable("calibration_job_id", "calibrate this patient before planning")
         job_id = job.id
@@ -252,19 +252,19 @@ async def start_plan(patient_id: int, response: Response, body: PlanRequest | No
     models = _calibrated_models(session, patient_id, body.calibration_job_id)
     inputs = {"patient_id": patient_id, "options": body.options.model_dump(mode="json"),
               "injured_model": models["calibrated"].spec_toml, "intact_model": models["intact_twin"].spec_toml}
-    return _start(session, user, "plan", patient_id, inputs, idempotency_key, response)
+    return _start(session, user, JobKind.PLAN, patient_id, inputs, idempotency_key, response)
 
 
 @router.get("/{patient_id}/plans")
 async def list_plans(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
-    return _job_list(session, user, patient_id, "plan")
+    return _job_list(session, user, patient_id, JobKind.PLAN)
 
 
 @router.get("/{patient_id}/plans/{job_id}")
 async def read_plan(patient_id: int, job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
     owned_patient(session, user, patient_id)
     audit(session, user, "read", "plan", job_id, patient_id)
-    return _result(session, patient_id, "plan", job_id)
+    return _result(session, patient_id, JobKind.PLAN, job_id)
 
 
 @router.post("/{patient_id}/simulations", response_model=JobCreated, status_code=202)
@@ -279,4 +279,4 @@ async def start_lachman(patient_id: int, response: Response, body: LachmanReques
     else:
         toml = _calibrated_models(session, patient_id, None)[body.model].spec_toml
     inputs = {"patient_id": patient_id, "model": toml, "flexion_deg": body.flexion_deg, "forces_n": body.forces_n}
-    return _start(session, user, "lachman", patient_id, inputs, idempotency_key, response)
+    return _start(session, user, JobKind.LACHMAN, patient_id, inputs, idempotency_key, response)

@@ -16,7 +16,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from ...calibration.inputs import MriLengths, PatientIn
-from ...db.models import Job, MriRow, Result, User
+from ...db.models import Job, JobKind, JobStatus, MriRow, Result, Role, User
 from ...jobs import state
 from ...jobs.queue import enqueue
 from ...reports.batch import SUMMARY_COLUMNS
@@ -42,7 +42,7 @@ async def patient_report(patient_id: int, fmt: str, user: User = Depends(current
     if fmt not in MEDIA:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "reports come as .pdf or .html")
     p = owned_patient(session, user, patient_id)
-    calibration, planned = _latest_result(session, patient_id, "calibration"), _latest_result(session, patient_id, "plan")
+    calibration, planned = _latest_result(session, patient_id, JobKind.CALIBRATION), _latest_result(session, patient_id, JobKind.PLAN)
     patient = PatientIn(code=p.code, birth_year=p.birth_year, sex=p.sex, height_m=p.height_m, mass_kg=p.mass_kg,
                         injured_side=p.injured_side)
     tests = [t for t in (_latest(session, patient_id, "injured"), _latest(session, patient_id, "contralateral")) if t]
@@ -65,7 +65,7 @@ async def start_batch(body: ReportBatchRequest, response: Response, user: User =
     today = date.today().isoformat()
     jobs = []
     for record in body.patients:
-        job, _ = state.create(session, "report", user.id, None, {"record": record, "starts": body.starts,
+        job, _ = state.create(session, JobKind.REPORT, user.id, None, {"record": record, "starts": body.starts,
                                                                 "options": body.options.model_dump(mode="json"),
                                                                 "report_date": today})
         job.batch_id = batch_id
@@ -81,7 +81,7 @@ async def start_batch(body: ReportBatchRequest, response: Response, user: User =
 
 def _batch(session: Session, user: User, batch_id: str) -> list[Job]:
     jobs = session.scalars(select(Job).where(Job.batch_id == batch_id).order_by(Job.created_at, Job.id)).all()
-    if not jobs or (user.role != "admin" and jobs[0].owner_id != user.id):
+    if not jobs or (user.role != Role.ADMIN and jobs[0].owner_id != user.id):
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no report batch {batch_id}")
     return jobs
 
@@ -99,7 +99,7 @@ async def read_batch(batch_id: str, user: User = Depends(current_user), session:
         if job.id in results and results[job.id]["files"]:
             row["pdf_url"] = f"/api/v1/reports/batch/{batch_id}/{job.id}.pdf"
         rows.append(row)
-    done = sum(j.status in ("succeeded", "failed", "cancelled") for j in jobs)
+    done = sum(j.status in (JobStatus.SUCCEEDED, JobStatus.FAILED, JobStatus.CANCELLED) for j in jobs)
     return {"batch_id": batch_id, "patients": len(jobs), "finished": done, "done": done == len(jobs), "rows": rows,
             "summary_csv_url": f"/api/v1/reports/batch/{batch_id}/summary.csv"}
 

@@ -15,7 +15,7 @@ from fastapi import APIRouter, Depends, HTTPException, Response, WebSocket, WebS
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from ...db.models import Job, Result, Token, User, as_utc, now
+from ...db.models import Job, JobKind, JobStatus, Result, Token, TokenKind, User, as_utc, now
 from ...db.session import new_session
 from ..deps import audit, current_user, db, owned_patient
 from ..security import new_token, token_hash
@@ -32,10 +32,10 @@ async def open_viewer(patient_id: int, job_id: str, user: User = Depends(current
     """A URL to the plan's 3D viewer, valid for 30 minutes and for this plan only."""
     owned_patient(session, user, patient_id)
     job = session.get(Job, job_id)
-    if job is None or job.patient_id != patient_id or job.kind != "plan" or job.status != "succeeded":
+    if job is None or job.patient_id != patient_id or job.kind != JobKind.PLAN or job.status != JobStatus.SUCCEEDED:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no finished plan {job_id} for patient {patient_id}")
     token, digest = new_token("v")
-    session.add(Token(user_id=user.id, token_hash=digest, kind="viewer", name=job_id,
+    session.add(Token(user_id=user.id, token_hash=digest, kind=TokenKind.VIEWER, name=job_id,
                       expires_at=now() + timedelta(minutes=TOKEN_MINUTES)))
     audit(session, user, "read", "plan_viewer", job_id, patient_id)
     return {"url": f"/viewer/{token}/", "expires_in_s": TOKEN_MINUTES * 60}
@@ -44,7 +44,7 @@ async def open_viewer(patient_id: int, job_id: str, user: User = Depends(current
 def _plan_for(token: str) -> str:
     """The plan job a viewer token opens; raises 404 for an unknown or expired token."""
     with new_session() as session:
-        row = session.scalar(select(Token).where(Token.token_hash == token_hash(token), Token.kind == "viewer"))
+        row = session.scalar(select(Token).where(Token.token_hash == token_hash(token), Token.kind == TokenKind.VIEWER))
         if row is None or as_utc(row.expires_at) < now():
             raise HTTPException(status.HTTP_404_NOT_FOUND, "this viewer link is unknown or has expired")
         return row.name
