@@ -12,12 +12,13 @@ BELOW = {
     "opensim": ENGINE | {"protocols"},
     "calibration": ENGINE | {"protocols", "parallel"},
     "planning": ENGINE | {"protocols", "parallel"},
+    "outcomes": ENGINE | {"calibration", "parallel"},
     "viewer": ENGINE | {"protocols", "planning"},
-    "reports": ENGINE | {"protocols", "parallel", "calibration", "planning"},
+    "reports": ENGINE | {"protocols", "parallel", "calibration", "planning", "outcomes"},
     "db": {"config"},
-    "jobs": ENGINE | {"protocols", "parallel", "calibration", "planning", "reports", "db", "config"},
-    "api": ENGINE | {"protocols", "parallel", "calibration", "planning", "reports", "viewer", "opensim", "jobs", "db",
-                     "config"},
+    "jobs": ENGINE | {"protocols", "parallel", "calibration", "planning", "reports", "outcomes", "db", "config"},
+    "api": ENGINE | {"protocols", "parallel", "calibration", "planning", "reports", "viewer", "opensim", "outcomes",
+                     "jobs", "db", "config"},
 }
 
 

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .calibration.fit import LaxityOutOfRange
-from .knee.equilibrium import ConvergenceError
+from .knee.errors import ConvergenceError
 from .knee.geometry import bone_meshes, plateau_mesh
 from .knee.model import acl_deficient, compile_model
-from .knee.schema import DEFAULT_MODEL, ModelFileError, load_spec
+from .knee.schema import DEFAULT_MODEL, load_spec
+from .outcomes import classify
 
 
 def _floats(text: str) -> list[float]:
@@ -478,22 +478,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.func(args)
-    except ModelFileError as err:
-        for problem in err.problems:
-            print(f"error: {problem}", file=sys.stderr)
-        return 2
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except LaxityOutOfRange as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 3
-    except ConvergenceError as err:
-        print(f"error: simulation did not converge: {err}", file=sys.stderr)
-        return 3
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
         return 130
+    except (ValueError, ConvergenceError) as err:  # ModelFileError, ValidationError, LaxityOutOfRange included
+        failure = classify(err)
+        for message in failure.messages:
+            print(f"error: {message}", file=sys.stderr)
+        return failure.exit_code
 
 
 if __name__ == "__main__":

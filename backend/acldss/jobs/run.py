@@ -14,10 +14,9 @@ from ..calibration.inputs import LachmanTest, MriLengths, Patient
 from ..config import settings
 from ..db.models import Job, JobKind, JobStatus, KneeModelRow
 from ..db.session import new_session
-from ..knee.equilibrium import ConvergenceError
 from ..knee.model import compile_model
-from ..knee.schema import DEFAULT_MODEL, ModelFileError, dumps_spec, load_spec, loads_spec
-from ..parallel import Cancelled
+from ..knee.schema import DEFAULT_MODEL, dumps_spec, load_spec, loads_spec
+from ..outcomes import Outcome, classify
 from ..planning import plan
 from ..planning.candidates import PlanOptions
 from ..protocols.lachman import lachman
@@ -123,12 +122,15 @@ def run_job(job_id: str) -> float | None:
         log.info("job %s succeeded", job_id)
     except state.JobLost:
         log.warning("job %s: lease lost; another worker owns it now", job_id)
-    except Cancelled:
-        state.finish_unsuccessfully(job_id, worker, JobStatus.CANCELLED, "cancelled at the user's request", retry=False)
-    except (ValueError, ModelFileError, ConvergenceError) as err:  # the inputs', not the machine's
-        state.finish_unsuccessfully(job_id, worker, JobStatus.FAILED, str(err), retry=False)
-        log.info("job %s failed: %s", job_id, type(err).__name__)
-    except Exception as err:  # a transient failure: database, disk, memory
-        log.exception("job %s: %s", job_id, type(err).__name__)
-        return state.finish_unsuccessfully(job_id, worker, JobStatus.FAILED, f"{type(err).__name__}: {err}", retry=True)
+    except Exception as err:  # noqa: BLE001 - outcomes.classify says what it means
+        failure = classify(err)
+        if failure.outcome == Outcome.CANCELLED:
+            state.finish_unsuccessfully(job_id, worker, JobStatus.CANCELLED, "cancelled at the user's request",
+                                        retry=False)
+        elif failure.outcome == Outcome.TRANSIENT:  # the machine's: database, disk, memory
+            log.exception("job %s: %s", job_id, type(err).__name__)
+            return state.finish_unsuccessfully(job_id, worker, JobStatus.FAILED, failure.text, retry=True)
+        else:  # the inputs' or the knee's: trying again would give the same
+            state.finish_unsuccessfully(job_id, worker, JobStatus.FAILED, failure.text, retry=False)
+            log.info("job %s failed: %s", job_id, failure.outcome)
     return None

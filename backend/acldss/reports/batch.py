@@ -15,13 +15,11 @@ import json
 from datetime import date
 from pathlib import Path
 
-from pydantic import ValidationError
-
 from ..calibration import calibrate
 from ..calibration.inputs import LachmanTest, MriLengths, PatientIn
-from ..knee.equilibrium import ConvergenceError
 from ..knee.model import compile_model
-from ..knee.schema import DEFAULT_MODEL, ModelFileError, load_spec
+from ..knee.schema import DEFAULT_MODEL, load_spec
+from ..outcomes import classify
 from ..parallel import run_all
 from ..planning import plan
 from ..planning.candidates import PlanOptions
@@ -68,14 +66,6 @@ def read_patients(source: str | Path) -> list[dict]:
             for p in patients.values()]
 
 
-def _problems(err: Exception) -> str:
-    if isinstance(err, ValidationError):
-        return "; ".join(f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']}" for e in err.errors())
-    if isinstance(err, ModelFileError):
-        return "; ".join(err.problems)
-    return str(err)
-
-
 def report_one(task, progress=None, cancel=None) -> dict:
     """One patient: calibrated, planned and reported into ``out_dir``; the summary row."""
     record, out_dir, starts, options, report_date = task
@@ -104,10 +94,8 @@ def report_one(task, progress=None, cancel=None) -> dict:
         row.update(recommended_candidate=best["id"], laxity_difference_mm=round(best["lachman"]["difference_from_intact_mm"], 2),
                    ikdc_grade=best["lachman"]["ikdc_grade"], fit_rms_mm=round(calibration.fit.rms_mm, 3),
                    status="ok", error="", pdf=pdf.name)
-    except (ValueError, ValidationError, ModelFileError, ConvergenceError) as err:
-        row["error"] = _problems(err)
     except Exception as err:  # noqa: BLE001 - one patient's failure must not stop the batch
-        row["error"] = f"unexpected {type(err).__name__}: {err}"
+        row["error"] = classify(err).text
     return row
 
 
