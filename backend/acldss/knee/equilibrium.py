@@ -1,11 +1,12 @@
-"""Quasi-static equilibrium of the free coordinates (damped Newton, batched Jacobian).
+"""Quasi-static equilibrium of the free coordinates (damped Newton, batched Jacobian),
+and the continuations that follow a load or flexion path with it.
 
 Determinacy: where no ligament is taut (an ACL-deficient knee near zero anterior load)
-the knee is still held by muscle tone (activation 0.02 by default), which presses the
+the knee is still held by muscle tone (the model file's activation), which presses the
 condyles into the dished medial plateau (and by gravity, where the model has it).  Where
-the stiffness is still near-singular, the Levenberg-Marquardt damping makes each solve move the least from its
-starting pose (the previous load level or flexion angle), so a load sweep follows the
-continuous branch a forward simulation follows.
+the stiffness is still near-singular, the Newton step's small damping makes each solve
+move the least from its starting pose (the previous load level or flexion angle), so a
+load sweep follows the continuous branch a forward simulation follows.
 """
 
 from __future__ import annotations

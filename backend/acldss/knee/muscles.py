@@ -3,7 +3,7 @@
 Rigid tendon: the fibre takes all length change of the musculotendon unit beyond the
 tendon slack length, with constant-thickness pennation.  Force-velocity is left out so
 that the quasi-static and dynamic solvers balance the same forces; the muscles here
-only hold tone (default activation 0.02), so the velocity term would be small.
+only hold tone (activation 0.014-0.02 in the model files), so the velocity term would be small.
 Curves: Thelen 2003, J Biomech Eng 125:70 (KshapeActive 0.45, KshapePassive 4,
 FmaxMuscleStrain 0.6), as in OpenSim's Thelen2003Muscle.  The force laws are numba ufuncs,
 shared by numpy callers and the compiled force kernel.
