@@ -4,6 +4,7 @@ import csv
 
 import numpy as np
 from acldss.knee import ligaments as lig
+from acldss.knee.forces import evaluate
 
 
 def test_matches_opensim_on_every_row(shared_testdata):
@@ -30,5 +31,9 @@ def test_energy_is_the_integral_of_force():
     assert np.allclose(force_from_energy, lig.spring_force(strain, k, lig.EPS_L), atol=1e-5)
 
 
-def test_zero_load_length_is_eq_3_3():
-    assert lig.zero_load_length(0.0323, 0.02) == 0.0323 / 1.02
+def test_a_compiled_knee_has_each_bundles_reference_strain_at_its_reference_pose(knee):
+    # eq. 3.3: the zero-load length is the reference length over (1 + reference strain), so at
+    # the reference pose (all coordinates zero) every bundle, via points included, reads its
+    # model file's strain
+    strains = evaluate(knee, np.zeros(6)).strains[0]
+    assert np.allclose(strains, [b.reference_strain for b in knee.spec.ligaments], atol=1e-12)

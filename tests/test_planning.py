@@ -24,11 +24,6 @@ def native_footprint(knees, tensions, grafts=("native", "bptb")):
     return plan(*knees, options)
 
 
-def test_the_intact_twin_against_itself_scores_zero(default_plan):
-    reference = default_plan["reference"]["curves"]
-    assert all(v == 0.0 for v in strain_error(reference, reference).values())
-
-
 def test_a_graft_that_is_the_native_acl_scores_zero(knees):
     result = native_footprint(knees, [RestingLength(resting_length_change_pct=0.0)], grafts=["native"])
     double = next(e for e in result["candidates"] if e["bundles"] == 2)

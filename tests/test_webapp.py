@@ -135,6 +135,9 @@ def test_patient_search_by_code(service, page):
     page.wait_for_selector("#patient-table")
     page.fill("#patient-search", "NOPE")
     page.wait_for_function("document.querySelectorAll('#patient-table tbody tr').length === 0")
+    assert page.query_selector_all("#patient-table tbody tr") == []
     page.fill("#patient-search", "WEB")
     page.wait_for_function("document.querySelectorAll('#patient-table tbody tr').length === 1")
+    rows = page.query_selector_all("#patient-table tbody tr")
+    assert len(rows) == 1 and "WEB" in rows[0].text_content()
     shot(page, "patients")
