@@ -132,25 +132,38 @@ def _marquardt_step(jacobian: np.ndarray, r: np.ndarray, weight: np.ndarray, dam
     return -np.linalg.solve(normal + damping * np.diag(scale), wj.T @ (weight * r))
 
 
+def _halving(q_from, start: float, stop: float, min_step: float, step, last_resort) -> np.ndarray:
+    """Continuation from ``start`` to ``stop`` (a load or an angle): ``step(q, a, b)`` in
+    one go if it converges, else halve the increment, down to ``min_step``, where
+    ``last_resort(q, a, b)`` is tried instead; so a stretch where the pose changes fast is
+    followed, not jumped."""
+    try:
+        return step(q_from, start, stop)
+    except ConvergenceError:
+        if abs(stop - start) <= min_step:
+            return last_resort(q_from, start, stop)
+    middle = 0.5 * (start + stop)
+    q = _halving(q_from, start, middle, min_step, step, last_resort)
+    return _halving(q, middle, stop, min_step, step, last_resort)
+
+
 def follow_load(model: KneeModel, q_from, load_at, start: float, stop: float, min_step: float = 0.5,
                 free=FREE_BUT_FLEXION) -> np.ndarray:
     """Equilibrium under ``load_at(stop)`` reached from the one under ``load_at(start)`` at
-    ``q_from``: one step if it converges, else by halving the load increment (down to
-    ``min_step``), so that a steep stretch of the load path is followed, not jumped.
-    Where even the smallest increment finds no equilibrium nearby, the load path has a
-    limit point (the knee gives way: it snaps through to a farther pose); the path is then
-    followed past it in displacement control."""
-    try:
-        return solve(model, q_from, load_at(stop), free, settle=False)
-    except ConvergenceError:
-        if abs(stop - start) <= min_step:
-            try:
-                return through_limit_point(model, q_from, load_at, start, stop, free)
-            except ConvergenceError:
-                return solve(model, q_from, load_at(stop), free)
-    middle = 0.5 * (start + stop)
-    q = follow_load(model, q_from, load_at, start, middle, min_step, free)
-    return follow_load(model, q, load_at, middle, stop, min_step, free)
+    ``q_from``, halving the load increment where a step fails.  Where even the smallest
+    increment finds no equilibrium nearby, the load path has a limit point (the knee gives
+    way: it snaps through to a farther pose); the path is then followed past it in
+    displacement control, and failing that, the dynamics settle it."""
+    def step(q, a, b):
+        return solve(model, q, load_at(b), free, settle=False)
+
+    def last_resort(q, a, b):
+        try:
+            return through_limit_point(model, q, load_at, a, b, free)
+        except ConvergenceError:
+            return solve(model, q, load_at(b), free)
+
+    return _halving(q_from, start, stop, min_step, step, last_resort)
 
 
 DISPLACEMENT_STEP_M = 2e-4
@@ -248,20 +261,16 @@ def follow_flexion(model: KneeModel, q_from, flexion: float) -> np.ndarray:
     return q
 
 
-def flex_to(model: KneeModel, q_from, start: float, stop: float, min_step: float = np.radians(0.1),
-            load: ExternalLoad | None = None) -> np.ndarray:
-    """Equilibrium at flexion ``stop`` (rad) reached from the one at ``start`` (``q_from``):
-    one step if it converges, else by halving the flexion increment down to ``min_step``,
-    so that a stretch where the pose changes fast (a graft or ligament going taut) is
-    followed rather than jumped."""
-    try:
-        return solve(model, follow_flexion(model, q_from, stop), load, settle=False)
-    except ConvergenceError:
-        if abs(stop - start) <= min_step:
-            return solve(model, follow_flexion(model, q_from, stop), load)
-    middle = 0.5 * (start + stop)
-    q = flex_to(model, q_from, start, middle, min_step, load)
-    return flex_to(model, q, middle, stop, min_step, load)
+def flex_to(model: KneeModel, q_from, start: float, stop: float, min_step: float = np.radians(0.1)) -> np.ndarray:
+    """Equilibrium at flexion ``stop`` (rad) reached from the one at ``start`` (``q_from``),
+    halving the flexion increment where a step fails (a graft or ligament going taut)."""
+    def step(q, a, b):
+        return solve(model, follow_flexion(model, q, b), settle=False)
+
+    def last_resort(q, a, b):
+        return solve(model, follow_flexion(model, q, b))
+
+    return _halving(q_from, start, stop, min_step, step, last_resort)
 
 
 START_ANGLES = np.radians([0.0, 30.0, 60.0])

@@ -67,11 +67,12 @@ def figures(knee: KneeModel) -> dict:
     """The knee's plausibility figures (intact and ACL-deficient Lachman-type tests across
     flexion, ACL load shares, screw-home), keyed as ``PUBLISHED``, plus the curves."""
     deficient = acl_deficient(knee)
-    intact_curve, deficient_curve = {}, {}
-    for angle in ANGLES_DEG:
-        intact_curve[angle] = {f: _at(r, f) for r in [lachman(knee, angle, list(FORCES_N))] for f in FORCES_N[1:]}
-        deficient_curve[angle] = {f: _at(r, f) for r in [lachman(deficient, angle, list(FORCES_N))]
-                                  for f in FORCES_N[1:]}
+    def curve(model, angle):
+        result = lachman(model, angle, list(FORCES_N))
+        return {f: _at(result, f) for f in FORCES_N[1:]}
+
+    intact_curve = {angle: curve(knee, angle) for angle in ANGLES_DEG}
+    deficient_curve = {angle: curve(deficient, angle) for angle in ANGLES_DEG}
     sweep = passive_flexion(knee, 90.0, 0.0, 1.0)["points"]
     rotation = {p["flexion_deg"]: p["internal_rotation_deg"] for p in sweep}
     peak = max(ANGLES_DEG, key=lambda a: deficient_curve[a][134.0])
