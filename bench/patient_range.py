@@ -1,0 +1,48 @@
+"""Calibrate and plan ACL-deficient patients from 6 to 22 mm at 134 N, 1.50-2.00 m, both
+sides (the cases and curve family of tests/test_patient_range.py): per case the fit's RMS
+and the plan's scored candidates, or the refusal's words.
+
+    python bench/patient_range.py [--model PATH] [--starts 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from acldss.calibration import calibrate  # noqa: E402
+from acldss.calibration.fit import LaxityOutOfRange  # noqa: E402
+from acldss.calibration.inputs import LachmanTest, Patient  # noqa: E402
+from acldss.knee.model import compile_model, load_model  # noqa: E402
+from acldss.planning import plan  # noqa: E402
+from test_patient_range import OPTIONS, deficient_curve  # noqa: E402
+
+CASES = [(6, 1.50, "left"), (8, 1.60, "right"), (10, 1.65, "right"), (12, 1.70, "left"), (14, 1.78, "left"),
+         (16, 1.85, "right"), (18, 1.90, "right"), (20, 1.95, "left"), (22, 2.00, "left")]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model")
+    parser.add_argument("--starts", type=int, default=2)
+    args = parser.parse_args()
+    knee = load_model(args.model)
+    for laxity, height, side in CASES:
+        started = time.perf_counter()
+        patient = Patient(height_m=height, mass_kg=24.0 * height ** 2, side=side)
+        try:
+            fitted = calibrate(knee.spec, patient, LachmanTest(points=deficient_curve(laxity)), starts=args.starts)
+            planned = plan(compile_model(fitted.injured), compile_model(fitted.intact_twin), OPTIONS)
+            said = (f"fit RMS {fitted.fit.rms_mm:.2f} mm, {len(planned['candidates'])} of "
+                    f"{len(OPTIONS.candidates())} candidates scored")
+        except LaxityOutOfRange as err:
+            said = f"refused: {err}"
+        print(f"{laxity:4.0f} mm {height:.2f} m {side:5s} {said} ({time.perf_counter() - started:.1f} s)", flush=True)
+
+
+if __name__ == "__main__":
+    main()
