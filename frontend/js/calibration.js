@@ -1,0 +1,45 @@
+// The calibration section of the patient page: starts a fit of the knee model to the Lachman
+// tests, follows the job, and shows the fit and the parameters (the latest fit on opening).
+
+import { call } from "./api.js";
+import { field, h, num } from "./dom.js";
+import { jobPanel } from "./jobs.js";
+
+export function calibrationSection(id) {
+  const section = h("section", { id: "calibration" }, h("h2", {}, "Calibration"),
+    h("p", { class: "help" }, "Fits the knee model's ligaments to the injured knee's Lachman test (dissertation eq. 3.7); the healthy knee's test, if given, fits the intact twin's ACL."));
+  const starts = num({ value: 8, step: 1, min: 1, max: 64 });
+  const { panel, follow } = jobPanel("calibration");
+  const result = h("div", { id: "calibration-result" });
+  const button = h("button", { type: "button", id: "calibrate" }, "Calibrate");
+  const error = h("div", { class: "error", id: "calibration-form-error", role: "alert" });
+  button.addEventListener("click", async () => {
+    error.textContent = "";
+    const r = await call("POST", `/api/v1/patients/${id}/calibrations`, { starts: Number(starts.value) });
+    if (r.status !== 202) { error.textContent = (r.data?.detail?.[0]?.msg) || r.data?.detail || "Could not start."; return; }
+    await follow(r.data.status_url, async (job) => showCalibration((await call("GET", job.result_url)).data));
+  });
+  function showCalibration(c) {
+    const plot = h("div", { class: "plot", id: "fit-plot" });
+    const flagged = new Set(c.unidentifiable);
+    const flag = (key) => (flagged.has(key) ? h("span", { class: "flag", title: "the test cannot identify it" }, " *") : "");
+    const table = h("table", { id: "parameter-table" }, h("thead", {}, h("tr", {}, ["Bundle", "Stiffness (N per unit strain)", "Reference strain"].map((t) => h("th", {}, t)))),
+      h("tbody", {}, Object.entries(c.parameters).map(([name, p]) => h("tr", {}, h("td", {}, name),
+        h("td", {}, p.stiffness_n.toFixed(0), flag(`${name}.stiffness_n`)),
+        h("td", {}, p.reference_strain.toFixed(3), flag(`${name}.reference_strain`))))));
+    result.replaceChildren(h("p", { id: "calibration-rms" }, `Fit RMS ${c.rms_mm.toFixed(2)} mm over ${c.points.length} points; ${c.starts} starts, ${c.near_optimal} near-optimal.`),
+      plot, table, h("p", { class: "help" }, "* not identifiable from this test: read nothing into these values."));
+    Plotly.newPlot(plot, [
+      { x: c.points.map((p) => p.measured_mm), y: c.points.map((p) => p.force_n), mode: "markers", name: "measured" },
+      { x: c.points.map((p) => p.fitted_mm), y: c.points.map((p) => p.force_n), mode: "lines+markers", name: "fitted" }],
+      { margin: { t: 20, r: 10 }, xaxis: { title: "anterior translation (mm)" }, yaxis: { title: "force (N)" } }, { responsive: true });
+  }
+  section.append(h("div", { class: "row" }, field("calibration-starts", "Optimiser starts", starts, { help: "More starts: a surer optimum, a longer wait." }),
+    h("div", {}, button)), error, panel, result);
+  (async () => {
+    const list = (await call("GET", `/api/v1/patients/${id}/calibrations`)).data?.items || [];
+    const last = list.find((j) => j.status === "succeeded");
+    if (last) showCalibration((await call("GET", last.result_url)).data);
+  })();
+  return section;
+}

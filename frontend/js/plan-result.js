@@ -1,0 +1,66 @@
+// A plan's result: the sortable ranking of the candidates and, for the one selected, its strain
+// and Lachman curves against the intact knee and the Table 3.4 heat map; the report and the 3D viewer.
+
+import { token } from "./api.js";
+import { LIGAMENTS } from "./constants.js";
+import { h } from "./dom.js";
+import { viewerButton } from "./viewer.js";
+
+export function showPlan(result, id, p, jobId) {
+  let selected = p.candidates[0];
+  let sortKey = "rank", ascending = true;
+  const table = h("table", { id: "ranking-table" });
+  const heat = h("div", { class: "plot", id: "heatmap-plot" });
+  const strain = h("div", { class: "plot", id: "strain-plot" });
+  const lachman = h("div", { class: "plot", id: "lachman-plot" });
+  const why = h("p", { id: "candidate-why" });
+  const viewerBox = h("div", { id: "viewer-box" });
+  const kept = (c) => (c.kept_native || []).map((b) => `${b} (native)`).join(", ");
+  const columns = [["rank", "Rank", (c) => c.rank], ["id", "Candidate", (c) => c.id], ["error", "Strain error", (c) => c.ranking_error],
+    ["lax", "134 N vs intact (mm)", (c) => c.lachman.difference_from_intact_mm], ["ikdc", "IKDC", (c) => c.lachman.ikdc_grade],
+    ["gait", "Gait peak graft strain", (c) => c.activities.gait.peak_graft_strain], ["pareto", "Pareto", (c) => (c.pareto ? 0 : 1)], ["kept", "Native bundle kept", kept]];
+  function drawTable() {
+    const rows = [...p.candidates].sort((a, b) => { const f = columns.find((c) => c[0] === sortKey)[2]; const x = f(a), y = f(b); return (x < y ? -1 : x > y ? 1 : 0) * (ascending ? 1 : -1); });
+    table.replaceChildren(h("thead", {}, h("tr", {}, columns.map(([key, label]) => h("th", { "aria-sort": key === sortKey ? (ascending ? "ascending" : "descending") : "none" },
+      h("button", { type: "button", onclick: () => { ascending = key === sortKey ? !ascending : true; sortKey = key; drawTable(); } }, label))))),
+      h("tbody", {}, rows.map((c) => h("tr", { class: c.id === selected.id ? "selected" : "", tabindex: 0, "data-id": c.id,
+        onclick: () => choose(c), onkeydown: (e) => { if (e.key === "Enter") choose(c); } },
+        h("td", {}, c.rank), h("td", {}, c.id), h("td", {}, c.ranking_error.toFixed(2)), h("td", {}, c.lachman.difference_from_intact_mm.toFixed(1)),
+        h("td", {}, c.lachman.ikdc_grade), h("td", {}, `${(c.activities.gait.peak_graft_strain * 100).toFixed(1)} %`), h("td", {}, c.pareto ? "yes" : ""), h("td", {}, kept(c))))));
+  }
+  function drawHeat() {
+    const kind = (c) => c.kind || (c.bundles === 1 ? "single" : "double");
+    const same = p.candidates.filter((c) => kind(c) === kind(selected) && c.graft === selected.graft && c.pretension_n === selected.pretension_n);
+    const offsets = p.options.tibial_offsets_mm;
+    const order = same.sort((a, b) => offsets.findIndex((o) => o[0] === a.tibial_offset_mm[0] && o[1] === a.tibial_offset_mm[1]) -
+      offsets.findIndex((o) => o[0] === b.tibial_offset_mm[0] && o[1] === b.tibial_offset_mm[1]));
+    const cols = [...LIGAMENTS, "total"];
+    Plotly.react(heat, [{ type: "heatmap", x: cols, y: order.map((c) => `[${c.tibial_offset_mm.map((v) => v.toFixed(1)).join(", ")}]`),
+      z: order.map((c) => cols.map((l) => c.strain_error[l])), colorscale: "YlOrRd", hoverongaps: false }],
+      { title: { text: `Strain error per ligament and tibial position (${{ single: "single", double: "double", am_augmentation: "anteromedial augmentation, native pACL kept" }[kind(selected)]}, ${selected.pretension_n ?? `${selected.resting_length_change_pct} %`}${selected.pretension_n === undefined ? "" : " N"})`, font: { size: 13 } },
+        margin: { t: 40, l: 110 }, yaxis: { title: "tibial offset [ant, lat] mm" } }, { responsive: true });
+  }
+  function drawCurves() {
+    const ref = p.reference.curves;
+    const traces = [{ x: ref.flexion_deg, y: ref.strain.aACL, name: "intact aACL", line: { dash: "dot" } },
+      { x: selected.curves.flexion_deg, y: selected.curves.strain.graft_AM, name: "graft AM" }];
+    if (selected.curves.strain.graft_PL) traces.push({ x: ref.flexion_deg, y: ref.strain.pACL, name: "intact pACL", line: { dash: "dot" } },
+      { x: selected.curves.flexion_deg, y: selected.curves.strain.graft_PL, name: "graft PL" });
+    Plotly.react(strain, traces, { margin: { t: 20 }, xaxis: { title: "flexion (deg)", range: [0, 80] }, yaxis: { title: "strain" } }, { responsive: true });
+    const L = (c, name, dash) => ({ x: c.lachman.anterior_translation_mm, y: c.lachman.force_n, name, line: { dash } });
+    Plotly.react(lachman, [L(ref, "intact", "dot"), L(p.acl_deficient.curves, "ACL-deficient", "dash"), L(selected.curves, selected.id, "solid")],
+      { margin: { t: 20 }, xaxis: { title: "anterior translation (mm)" }, yaxis: { title: "force (N)" } }, { responsive: true });
+    why.textContent = selected.why;
+  }
+  function choose(c) { selected = c; drawTable(); drawHeat(); drawCurves(); }
+  const report = h("button", { type: "button", class: "secondary", id: "download-report" }, "Download the report (PDF)");
+  report.addEventListener("click", async () => {
+    const response = await fetch(`/api/v1/patients/${id}/report.pdf`, { headers: { Authorization: `Bearer ${token()}` } });
+    if (!response.ok) return;
+    const link = h("a", { href: URL.createObjectURL(await response.blob()), download: `acldss-report-${id}.pdf` });
+    document.body.append(link); link.click(); link.remove();
+  });
+  result.replaceChildren(h("h2", {}, "Ranking"), h("p", { class: "help" }, "Click a row to see it; click a heading to sort."), table, why,
+    h("div", { class: "grid-2" }, strain, lachman), heat, h("div", { class: "row" }, h("div", {}, viewerButton(id, jobId, viewerBox)), h("div", {}, report)), viewerBox);
+  choose(selected);
+}
