@@ -26,7 +26,7 @@ def patient_curve(knee, seed=4):
     names = deficient.bundles.names
     truth = with_bundle_parameters(deficient, names, deficient.bundles.stiffness * rng.uniform(0.7, 1.4, len(names)),
                                    deficient.reference_strain + rng.uniform(-0.03, 0.03, len(names)))
-    curve = [p["anterior_translation_mm"] for p in lachman(truth, 25.0, list(FORCES))["points"]]
+    curve = lachman(truth, 25.0, list(FORCES)).translations_mm()
     return [0.0 if f == 0 else max(0.0, c + rng.normal(0.0, 0.3)) for f, c in zip(FORCES, curve, strict=True)]
 
 
@@ -44,15 +44,15 @@ def main():
     wall = time.perf_counter() - started
     s = result.summary()
     per_start = [f"{r.evaluations} ({r.stop})" for r in result.fit.starts]
-    print(f"full calibration, {s['starts']} starts, {len(FORCES)} load levels: {wall:.1f} s wall "
+    print(f"full calibration, {s.starts} starts, {len(FORCES)} load levels: {wall:.1f} s wall "
           f"(target <= 20 s, aim <= 5 s)")
-    print(f"  fit (all starts, in parallel processes)  {s['elapsed_s']:.1f} s")
-    print(f"  model evaluations                        {s['evaluations']} (per start: {', '.join(per_start)})")
-    print(f"  per evaluation, one core                 {s['elapsed_s'] / s['evaluations'] * 1e3 * 2:.1f} ms "
+    print(f"  fit (all starts, in parallel processes)  {s.elapsed_s:.1f} s")
+    print(f"  model evaluations                        {s.evaluations} (per start: {', '.join(per_start)})")
+    print(f"  per evaluation, one core                 {s.elapsed_s / s.evaluations * 1e3 * 2:.1f} ms "
           "(six-level quasi-static Lachman, warm-started)")
-    print(f"  fit RMS {s['rms_mm']:.3f} mm; near-optimal starts {s['near_optimal']}; "
-          f"unidentifiable {len(s['unidentifiable'])} of {2 * len(s['parameters'])}")
-    print(f"  dynamic check at the optimum: max difference {s['dynamic_check']['max_difference_mm']:.3f} mm")
+    print(f"  fit RMS {s.rms_mm:.3f} mm; near-optimal starts {s.near_optimal}; "
+          f"unidentifiable {len(s.unidentifiable)} of {2 * len(s.parameters)}")
+    print(f"  dynamic check at the optimum: max difference {s.dynamic_check.max_difference_mm:.3f} mm")
 
 
 if __name__ == "__main__":

@@ -27,12 +27,12 @@ def main():
     started = time.perf_counter()
     result = plan(injured, intact, workers=args.workers)
     wall = time.perf_counter() - started
-    n = len(result["candidates"])
+    n = len(result.candidates)
     print(f"default plan: {n} candidates (+ intact and ACL-deficient references) in {wall:.1f} s "
           f"(target <= 30 s, aim <= 10 s); {wall / n * 1e3:.0f} ms per candidate over the workers")
     print(f"  one candidate's simulations, one core: {single * 1e3:.0f} ms "
-          f"({len(one['flexion_deg'])}-angle sweep and a {len(one['lachman']['force_n'])}-level Lachman)")
-    print(f"  failed: {len(result['failed'])}")
+          f"({len(one.flexion_deg)}-angle sweep and a {len(one.lachman.force_n)}-level Lachman)")
+    print(f"  failed: {len(result.failed)}")
 
 
 if __name__ == "__main__":

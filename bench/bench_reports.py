@@ -21,7 +21,7 @@ FORCES = [0, 30, 67, 89, 134]
 
 
 def cohort(path: Path, count: int) -> None:
-    curve = [p["anterior_translation_mm"] for p in lachman(acl_deficient(load_model()), 25.0, FORCES)["points"]]
+    curve = [p.anterior_translation_mm for p in lachman(acl_deficient(load_model()), 25.0, FORCES).points]
     rng = np.random.default_rng(0)
     with path.open("w", newline="") as handle:
         writer = csv.writer(handle)
@@ -46,7 +46,7 @@ def main():
         started = time.perf_counter()
         rows = run_batch(source, Path(tmp) / "out", workers=args.workers)
         wall = time.perf_counter() - started
-    ok = sum(r["status"] == "ok" for r in rows)
+    ok = sum(r.status == "ok" for r in rows)
     print(f"{args.patients} patients ({ok} reported) in {wall / 60:.1f} min (target <= 10 min, aim <= 3 min); "
           f"{wall / args.patients:.1f} s per patient over the workers")
 

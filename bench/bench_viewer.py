@@ -19,7 +19,7 @@ def main():
     started = time.perf_counter()
     viewer = PlanViewer(result, port=0)
     opened = time.perf_counter() - started
-    ids = [c["id"] for c in result["candidates"]]
+    ids = [c.id for c in result.candidates]
     switches, poses = [], []
     try:
         for k, candidate in enumerate(ids[:24]):

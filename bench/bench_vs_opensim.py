@@ -39,8 +39,8 @@ def forces_row(names, ours, theirs):
 def compare_lachman(label, model, folder):
     osim = OpenSimKnee(model, export_osim(model, folder / f"{label}.osim")[0])
     theirs, t_osim = timed(lambda: osim.lachman(25.0, FORCES))
-    ours, t_dyn = timed(lambda: lachman(model, 25.0, FORCES, solver="dynamic", hold_s=0.0))
-    static, t_static = timed(lambda: lachman(model, 25.0, FORCES))
+    ours, t_dyn = timed(lambda: lachman(model, 25.0, FORCES, solver="dynamic", hold_s=0.0).model_dump())
+    static, t_static = timed(lambda: lachman(model, 25.0, FORCES).model_dump())
     print(f"\nLachman at 25 deg, {label}: anterior translation (mm)")
     print(" force N   acldss dyn   OpenSim    diff    acldss static")
     for o, t, s in zip(ours["points"], theirs["points"], static["points"], strict=True):
@@ -58,7 +58,7 @@ def compare_lachman(label, model, folder):
 def compare_flexion(model, folder, step):
     osim = OpenSimKnee(model, export_osim(model, folder / "flexion.osim")[0])
     theirs, t_osim = timed(lambda: osim.passive_flexion(80.0, 0.0, step))
-    ours, t_ours = timed(lambda: passive_flexion(model, 80.0, 0.0, step))
+    ours, t_ours = timed(lambda: passive_flexion(model, 80.0, 0.0, step).model_dump())
     print("\npassive flexion 80 -> 0 deg: anterior translation (mm), internal rotation (deg)")
     print("flex deg  acldss ant  OpenSim    diff   acldss rot  OpenSim    diff")
     for o, t in zip(ours["points"], theirs["points"], strict=True):

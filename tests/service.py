@@ -49,6 +49,9 @@ def environment(data_dir: Path, backend: str, **extra) -> dict:
     return env
 
 
+READY_WITHIN_S = 120  # a loaded 2-core machine imports the engine slowly
+
+
 @dataclass
 class Service:
     env: dict
@@ -71,7 +74,7 @@ class Service:
 
     def serve(self, workers: int = 1) -> None:
         self.start("serve", "--port", str(self.port), "--workers", str(workers))
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + READY_WITHIN_S
         while time.monotonic() < deadline:
             try:
                 if httpx.get(f"{self.url}/readyz", timeout=2).status_code == 200:
@@ -79,7 +82,8 @@ class Service:
             except httpx.HTTPError:
                 pass
             time.sleep(0.3)
-        raise RuntimeError("the server did not become ready")
+        self.stop()  # a fixture that fails to start never reaches its own teardown
+        raise RuntimeError(f"the server did not become ready within {READY_WITHIN_S} s")
 
     def kill(self, process, sig=signal.SIGKILL) -> None:
         """Signal the process's whole group (its job processes too); SIGKILL if it lingers."""

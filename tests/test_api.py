@@ -3,7 +3,9 @@
 import tomllib
 
 import pytest
+from acldss.calibration import CalibrationSummary
 from acldss.db.models import AuditEntry
+from acldss.planning.result import PlanResult
 from service import Service, environment, free_port, reset_postgres, reset_redis, wait_for
 from sqlalchemy import create_engine, func, select
 
@@ -66,6 +68,7 @@ def test_whole_flow_from_patient_to_plan(service, clinician, patient):
     assert set(job) >= {"id", "kind", "status", "progress", "message", "queue_position", "attempts", "error",
                         "result_url"}
     calibration = clinician.get(job["result_url"]).json()
+    CalibrationSummary.model_validate(calibration)  # what the OpenAPI says it is
     assert calibration["rms_mm"] < 1.0 and "aPCL" in calibration["parameters"]
     assert isinstance(calibration["unidentifiable"], list) and calibration["intact_twin"]["rms_mm"] < 1.0
 
@@ -81,6 +84,7 @@ def test_whole_flow_from_patient_to_plan(service, clinician, patient):
     job = wait_for(clinician, planned.json()["status_url"])
     assert job["status"] == "succeeded", job
     result = clinician.get(job["result_url"]).json()
+    assert PlanResult.model_validate(result).models["injured"] == calibrated["content_hash"]
     assert [c["rank"] for c in result["candidates"]] == [1, 2, 3, 4]
     assert len(result["candidates"][0]["curves"]["strain"]["graft_AM"]) == 91
     assert clinician.get(f"/api/v1/patients/{pid}/plans").json()["total"] == 1
@@ -93,6 +97,24 @@ def test_whole_flow_from_patient_to_plan(service, clinician, patient):
 
     text = "".join(page.extract_text() for page in PdfReader(BytesIO(pdf.content)).pages)
     assert PATIENT["code"] in text and result["candidates"][0]["id"] in text
+
+
+def test_openapi_documents_every_response(service):
+    """Every operation's success response has a schema: a model, or a file's media type."""
+    import httpx
+
+    spec = httpx.get(f"{service.url}/openapi.json").json()
+    undocumented = []
+    for path, operations in spec["paths"].items():
+        for method, operation in operations.items():
+            success = {code: r for code, r in operation["responses"].items() if code.startswith("2")}
+            if any(code != "204" and not any(m.get("schema") for m in r.get("content", {}).values())
+                   for code, r in success.items()):
+                undocumented.append(f"{method.upper()} {path}")
+    assert not undocumented
+    plan = spec["paths"]["/api/v1/patients/{patient_id}/plans/{job_id}"]["get"]["responses"]["200"]
+    assert plan["content"]["application/json"]["schema"]["$ref"].endswith("/PlanResult")
+    assert "CandidateResult" in spec["components"]["schemas"]
 
 
 def check_viewer(service, clinician, pid, plan_job):

@@ -32,7 +32,7 @@ def synthetic(base, seed):
     k = base.bundles.stiffness * rng.uniform(0.7, 1.4, len(names))
     strain = np.clip(base.reference_strain + rng.uniform(-0.03, 0.03, len(names)), *STRAIN_RANGE)
     truth = with_bundle_parameters(base, names, k, strain)
-    curve = [p["anterior_translation_mm"] for p in lachman(truth, 25.0, list(FORCES))["points"]]
+    curve = [p.anterior_translation_mm for p in lachman(truth, 25.0, list(FORCES)).points]
     noisy = [0.0 if f == 0 else max(0.0, c + rng.normal(0.0, 0.3)) for f, c in zip(FORCES, curve, strict=True)]
     return dict(zip(names, zip(k, strain, strict=True), strict=True)), tuple(noisy)
 
@@ -73,7 +73,7 @@ def test_same_seed_same_result_and_bounds_kept(acl_deficient_knee):
 
 def test_calibration_with_a_contralateral_test_fits_the_twins_acl(knee):
     _, injured = synthetic(acl_deficient(knee), 4)
-    healthy = [p["anterior_translation_mm"] * 1.1 for p in lachman(knee, 25.0, list(FORCES))["points"]]
+    healthy = [p.anterior_translation_mm * 1.1 for p in lachman(knee, 25.0, list(FORCES)).points]
     test = LachmanTest(points=[{"force_n": f, "anterior_translation_mm": x} for f, x in zip(FORCES, injured,
                                                                                              strict=True)])
     other = LachmanTest(knee="contralateral", points=[{"force_n": f, "anterior_translation_mm": x}
@@ -82,10 +82,10 @@ def test_calibration_with_a_contralateral_test_fits_the_twins_acl(knee):
     result = calibrate(knee.spec, Patient(height_m=1.78, mass_kg=78.3, side="right"), test, other, starts=2,
                        progress=lambda f, m: seen.append(f))
     summary = result.summary()
-    assert summary["intact_twin"]["rms_mm"] <= 0.5
+    assert summary.intact_twin.rms_mm <= 0.5
     assert {b.name for b in result.intact_twin.ligaments} >= {"aACL", "pACL"}
     assert not {"aACL", "pACL"} & {b.name for b in result.injured.ligaments}
-    assert summary["dynamic_check"]["agrees"], summary["dynamic_check"]
+    assert summary.dynamic_check.agrees, summary.dynamic_check
     assert result.injured.provenance.inputs_hash == result.intact_twin.provenance.inputs_hash
     assert seen[-1] == 1.0 and all(b >= a for a, b in zip(seen, seen[1:], strict=False))
 

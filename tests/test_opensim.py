@@ -44,7 +44,7 @@ def test_lachman_translations_agree_with_opensim(which, request, tmp_path):
     model = request.getfixturevalue(which)
     osim = OpenSimKnee(model, export_osim(model, tmp_path / "knee.osim")[0])
     theirs = osim.lachman(25.0, FORCES)["points"]
-    ours = lachman(model, 25.0, FORCES, solver="dynamic", hold_s=0.0)["points"]
+    ours = lachman(model, 25.0, FORCES, solver="dynamic", hold_s=0.0).model_dump()["points"]
     for a, b in zip(ours, theirs, strict=True):
         assert abs(a["anterior_translation_mm"] - b["anterior_translation_mm"]) <= 0.2, a["force_n"]
     assert theirs[-1]["anterior_translation_mm"] > 3.0
@@ -85,15 +85,15 @@ def test_wrapped_muscle_paths_and_extra_contact_surfaces_agree_with_opensim(anat
         osim.realizeDynamics(state)
 
     wrapped = 0
-    for point in passive_flexion(anatomic_knee, 120.0, 0.0, 15.0)["points"]:
-        c = point["coordinates"]
+    for point in passive_flexion(anatomic_knee, 120.0, 0.0, 15.0).points:
+        c = point.coordinates
         q = np.array([c["anterior_translation_mm"] * 1e-3, c["superior_translation_mm"] * 1e-3,
                       c["lateral_translation_mm"] * 1e-3, *np.radians([c["flexion_deg"], c["adduction_deg"],
                                                                         c["internal_rotation_deg"]])])
         set_pose(q)
         ev = evaluate(anatomic_knee, q)
         theirs = np.array([m.getLength(state) for m in muscles])
-        assert np.all(np.abs(theirs - ev.lengths[0, n:]) <= 1e-7), point["flexion_deg"]
+        assert np.all(np.abs(theirs - ev.lengths[0, n:]) <= 1e-7), point.flexion_deg
         straight = np.linalg.norm(ev.pose.to_femur(np.array([anatomic_knee.spec.muscles[1].path[1].point_mm])
                                                    * 1e-3)[0] - np.array(anatomic_knee.spec.muscles[1].path[0].point_mm)
                                   * 1e-3)

@@ -33,10 +33,10 @@ def test_round_trip_gives_the_same_knee(knee, exported):
     for key, ours_value in knee.spec.patella.model_dump(exclude={"source"}).items():
         assert np.allclose(theirs_patella[key], ours_value), key
     assert [m.name for m in result.spec.muscles] == list(knee.muscles.names)
-    ours = lachman(knee, 25.0, [0, 89, 134])["points"]
-    theirs = lachman(back, 25.0, [0, 89, 134])["points"]
+    ours = lachman(knee, 25.0, [0, 89, 134]).points
+    theirs = lachman(back, 25.0, [0, 89, 134]).points
     for a, b in zip(ours, theirs, strict=True):
-        assert a["anterior_translation_mm"] == pytest.approx(b["anterior_translation_mm"], abs=1e-3)
+        assert a.anterior_translation_mm == pytest.approx(b.anterior_translation_mm, abs=1e-3)
     assert any("landmarks" in line for line in result.not_imported)
 
 
@@ -122,7 +122,7 @@ def test_the_anatomic_knees_wraps_meniscus_and_facet_come_back(anatomic_knee, tm
     wraps = {m.name: m.wrap for m in result.spec.muscles if m.wrap is not None}
     assert wraps.keys() == {"medial_hamstrings", "lateral_hamstrings"}
     back = compile_model(result.spec)
-    ours = lachman(anatomic_knee, 25.0, [0, 89, 134])["points"]
-    theirs = lachman(back, 25.0, [0, 89, 134])["points"]
+    ours = lachman(anatomic_knee, 25.0, [0, 89, 134]).points
+    theirs = lachman(back, 25.0, [0, 89, 134]).points
     for a, b in zip(ours, theirs, strict=True):
-        assert a["anterior_translation_mm"] == pytest.approx(b["anterior_translation_mm"], abs=1e-2)
+        assert a.anterior_translation_mm == pytest.approx(b.anterior_translation_mm, abs=1e-2)

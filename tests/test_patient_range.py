@@ -38,7 +38,7 @@ def test_each_patient_is_planned_or_refused_in_words(knee, laxity_mm, height_m, 
         return
     assert result.fit.rms_mm <= MAX_RMS_MM and not result.fit.on_bound
     planned = plan(compile_model(result.injured), compile_model(result.intact_twin), OPTIONS, workers=1)
-    scored = len(planned["candidates"])
-    assert scored + len(planned["failed"]) == len(OPTIONS.candidates())
-    assert all(f["error"] for f in planned["failed"])
-    assert scored >= 0.9 * len(OPTIONS.candidates()), planned["failed"]
+    scored = len(planned.candidates)
+    assert scored + len(planned.failed) == len(OPTIONS.candidates())
+    assert all(f.error for f in planned.failed)
+    assert scored >= 0.9 * len(OPTIONS.candidates()), planned.failed

@@ -22,14 +22,14 @@ def test_a_left_knee_is_the_mirror_image_of_the_right(either_knee):
     right = compile_model(personalise(knee.spec, Patient(**REFERENCE, side="right")))
     left = compile_model(personalise(knee.spec, Patient(**REFERENCE, side="left")))
     assert left.spec.ligaments[0].femur_mm[2] == -right.spec.ligaments[0].femur_mm[2] != 0
-    for a, b in zip(lachman(right, 25.0, [0, 89, 134])["points"], lachman(left, 25.0, [0, 89, 134])["points"],
+    for a, b in zip(lachman(right, 25.0, [0, 89, 134]).points, lachman(left, 25.0, [0, 89, 134]).points,
                     strict=True):
-        assert a["anterior_translation_mm"] == pytest.approx(b["anterior_translation_mm"], abs=1e-6)
-    for a, b in zip(passive_flexion(right, 40, 0, 20)["points"], passive_flexion(left, 40, 0, 20)["points"],
+        assert a.anterior_translation_mm == pytest.approx(b.anterior_translation_mm, abs=1e-6)
+    for a, b in zip(passive_flexion(right, 40, 0, 20).points, passive_flexion(left, 40, 0, 20).points,
                     strict=True):
         for key in ("internal_rotation_deg", "adduction_deg", "lateral_translation_mm"):
-            assert a["coordinates"][key] == pytest.approx(b["coordinates"][key], abs=1e-6)  # clinical sense kept
-        assert a["ligaments"]["LCL"]["strain"] == pytest.approx(b["ligaments"]["LCL"]["strain"], abs=1e-9)
+            assert a.coordinates[key] == pytest.approx(b.coordinates[key], abs=1e-6)  # clinical sense kept
+        assert a.ligaments["LCL"].strain == pytest.approx(b.ligaments["LCL"].strain, abs=1e-9)
 
 
 def test_scaling_is_a_similarity_solution(either_knee):
@@ -39,10 +39,10 @@ def test_scaling_is_a_similarity_solution(either_knee):
     s = 1.62 / 1.78
     small = compile_model(personalise(knee.spec, Patient(height_m=1.62, mass_kg=60.0, side="right")))
     forces = [0.0, 67.0, 134.0]
-    reference = lachman(knee, 25.0, forces)["points"]
-    scaled = lachman(small, 25.0, [f * s * s for f in forces])["points"]
+    reference = lachman(knee, 25.0, forces).points
+    scaled = lachman(small, 25.0, [f * s * s for f in forces]).points
     for a, b in zip(reference, scaled, strict=True):
-        assert b["anterior_translation_mm"] == pytest.approx(s * a["anterior_translation_mm"], abs=2e-3)
+        assert b.anterior_translation_mm == pytest.approx(s * a.anterior_translation_mm, abs=2e-3)
     assert small.tibia_mass == pytest.approx(knee.tibia_mass * 60.0 / 78.3)
 
 

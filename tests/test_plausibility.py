@@ -32,11 +32,11 @@ def test_figures_the_model_does_not_yet_meet(result, key):
 
 @pytest.fixture(scope="module")
 def flexion_sweep(anatomic_knee):
-    return {p["flexion_deg"]: p for p in passive_flexion(anatomic_knee, 90.0, 0.0, 1.0)["points"]}
+    return {p.flexion_deg: p for p in passive_flexion(anatomic_knee, 90.0, 0.0, 1.0).points}
 
 
 def strain(point, bundle):
-    return point["ligaments"][bundle]["strain"]
+    return point.ligaments[bundle].strain
 
 
 def test_posterolateral_bundle_tight_in_extension_anteromedial_in_flexion(flexion_sweep):
@@ -63,14 +63,14 @@ def test_screw_home_comes_from_the_extension_facet(anatomic_knee):
     data = anatomic_knee.spec.model_dump()
     data["contact"]["compartments"][0]["extension_facet"] = None
     spheres = with_spec(anatomic_knee, type(anatomic_knee.spec).model_validate(data))
-    sweep = {p["flexion_deg"]: p["internal_rotation_deg"] for p in passive_flexion(spheres, 30.0, 0.0, 1.0)["points"]}
+    sweep = {p.flexion_deg: p.internal_rotation_deg for p in passive_flexion(spheres, 30.0, 0.0, 1.0).points}
     assert sweep[30.0] - sweep[0.0] < 3.0
 
 
 def test_a_guarding_patient_reads_less_laxity(anatomic_knee):
     # hamstring co-contraction restrains anterior drawer (Li et al. 1999; verify)
     deficient = acl_deficient(anatomic_knee)
-    relaxed = lachman(deficient, 25.0, [0, 134])["points"][-1]["anterior_translation_mm"]
-    guarding = lachman(deficient, 25.0, [0, 134], tone="guarding")["points"][-1]["anterior_translation_mm"]
+    relaxed = lachman(deficient, 25.0, [0, 134]).points[-1].anterior_translation_mm
+    guarding = lachman(deficient, 25.0, [0, 134], tone="guarding").points[-1].anterior_translation_mm
     assert guarding < relaxed - 1.0
     assert np.isfinite(guarding)

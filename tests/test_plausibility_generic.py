@@ -9,12 +9,12 @@ from acldss.protocols.lachman import acl_load_share, lachman
 
 
 def translation_at(result, force):
-    return next(p["anterior_translation_mm"] for p in result["points"] if p["force_n"] == force)
+    return next(p.anterior_translation_mm for p in result.points if p.force_n == force)
 
 
 @pytest.fixture(scope="module")
 def flexion_sweep(knee):
-    return passive_flexion(knee, 80.0, 0.0, 2.0)["points"]
+    return passive_flexion(knee, 80.0, 0.0, 2.0).points
 
 
 def test_intact_translation_at_89n_in_kt1000_normal_range(knee):
@@ -45,18 +45,18 @@ def test_acl_carries_most_of_an_anterior_load_near_extension(knee):
 
 
 def test_acl_strain_highest_near_extension(flexion_sweep):
-    acl = [np.mean([p["ligaments"][b]["strain"] for b in ("aACL", "pACL")]) for p in flexion_sweep]
-    angles = [p["flexion_deg"] for p in flexion_sweep]
+    acl = [np.mean([p.ligaments[b].strain for b in ("aACL", "pACL")]) for p in flexion_sweep]
+    angles = [p.flexion_deg for p in flexion_sweep]
     assert angles[int(np.argmax(acl))] <= 20.0
 
 
 def test_pcl_strain_rises_with_flexion(flexion_sweep):
-    by_angle = {p["flexion_deg"]: np.mean([p["ligaments"][b]["strain"] for b in ("aPCL", "pPCL")])
+    by_angle = {p.flexion_deg: np.mean([p.ligaments[b].strain for b in ("aPCL", "pPCL")])
                 for p in flexion_sweep}
     assert by_angle[80.0] > by_angle[40.0] > by_angle[0.0]
 
 
 def test_screw_home_external_rotation_in_last_30_degrees(flexion_sweep):
-    rotation = {p["flexion_deg"]: p["internal_rotation_deg"] for p in flexion_sweep}
+    rotation = {p.flexion_deg: p.internal_rotation_deg for p in flexion_sweep}
     # extending from 30 to 0 deg, the tibia rotates externally (internal rotation falls)
     assert rotation[0.0] < rotation[30.0] - 1.0

@@ -31,21 +31,21 @@ def write_cohort(path, curve, count=20, bad=()):
 
 @pytest.fixture(scope="module")
 def curve(acl_deficient_knee):
-    return [p["anterior_translation_mm"] for p in lachman(acl_deficient_knee, 25.0, FORCES)["points"]]
+    return [p.anterior_translation_mm for p in lachman(acl_deficient_knee, 25.0, FORCES).points]
 
 
 def test_a_report_reads_back(curve, tmp_path):
     write_cohort(tmp_path / "one.csv", curve, count=1)
     record = read_patients(tmp_path / "one.csv")[0]
     row = report_one((record, str(tmp_path), 2, SMALL, "2026-12-13"))
-    assert row["status"] == "ok", row
+    assert row.status == "ok", row
     reader = PdfReader(tmp_path / "P000.pdf")
     assert len(reader.pages) == 5  # summary, calibration, candidates, curves, the graft in 3D
     text = "\n".join(page.extract_text() for page in reader.pages)
-    assert "P000" in text and row["recommended_candidate"] in text
+    assert "P000" in text and row.recommended_candidate in text
     assert "not a validated clinical device" in text and "Table 3.4" in text
     html = (tmp_path / "P000.html").read_text()
-    assert row["recommended_candidate"] in html and html.count("data:image/svg+xml") == 4
+    assert row.recommended_candidate in html and html.count("data:image/svg+xml") == 4
 
 
 def test_a_batch_reports_the_good_and_explains_the_bad(curve, tmp_path):
@@ -82,5 +82,5 @@ def test_a_folder_of_json_patients(curve, tmp_path):
     (tmp_path / "in" / "j1.json").write_text(json.dumps(patient))
     (tmp_path / "in" / "broken.json").write_text("{not json")
     rows = run_batch(tmp_path / "in", tmp_path / "out", starts=2, options=SMALL, report_date="2026-12-13")
-    status = {r["code"]: r["status"] for r in rows}
+    status = {r.code: r.status for r in rows}
     assert status == {"broken": "error", "J-1": "ok"}

@@ -10,7 +10,7 @@ from acldss.planning import knees_for, plan
 from acldss.planning.candidates import PlanOptions, Pretension
 from acldss.viewer.app import PlanViewer
 from acldss.viewer.export import export_html
-from acldss.viewer.scene import strain_at, strain_rgb
+from acldss.viewer.scene import strain_rgb
 from viser_client import ViserClient
 
 ARTIFACTS = Path(__file__).parent / "artifacts"
@@ -58,15 +58,15 @@ def test_the_scene_holds_meshes_bundles_coloured_by_strain_and_sites(viewer, pla
         client.close()
     meshes = {m["name"] for m in messages if m["type"] == "MeshMessage"}
     assert {"/femur", "/tibia/bone", "/tibia/cartilage_medial", "/tibia/cartilage_lateral"} <= meshes
-    best = plan_result["candidates"][0]
-    assert best["rank"] == 1 and viewer.candidate_id == best["id"]
-    for name in best["curves"]["strain"]:
+    best = plan_result.candidates[0]
+    assert best.rank == 1 and viewer.candidate_id == best.id
+    for name in best.curves.strain:
         line = latest(messages, "LineSegmentsMessage", f"/ligaments/{name}")
         assert line is not None, name
-        expected = strain_rgb(strain_at(best["curves"], name, 30.0))
+        expected = strain_rgb(float(best.curves.strain_at(name, 30.0)))
         assert np.all(colors_of(line) == expected), name
     sites = [m for m in messages if m["type"] == "IcosphereMessage" and m["name"].startswith("/tibia/sites/")]
-    assert len(sites) == len(plan_result["options"]["tibial_offsets_mm"]) == 9
+    assert len(sites) == len(plan_result.options.tibial_offsets_mm) == 9
     assert not any(m["type"] == "IcosphereMessage" and m["name"].startswith("/femur_sites/") for m in messages)
 
 
@@ -92,8 +92,8 @@ def test_a_slider_update_moves_and_recolours_the_bundles(viewer, plan_result):
         after = client.receive(quiet_s=1.5)
     finally:
         client.close()
-    best = plan_result["candidates"][0]
-    expected = viewer.scene.segments(best["id"], 60.0)
+    best = plan_result.candidates[0]
+    expected = viewer.scene.segments(best.id, 60.0)
     moved = 0
     for name, (pairs, _rgb) in expected.items():
         update = merged_updates(after, f"/ligaments/{name}")
@@ -102,7 +102,7 @@ def test_a_slider_update_moves_and_recolours_the_bundles(viewer, plan_result):
         assert np.allclose(np.asarray(update["points"]).reshape(pairs.shape), pairs, atol=1e-6)
         # viser sends a colour only when it changed
         colors = update.get("colors", before["props"]["colors"])
-        assert np.all(np.asarray(colors).reshape(-1, 3) == strain_rgb(strain_at(best["curves"], name, 60.0))), name
+        assert np.all(np.asarray(colors).reshape(-1, 3) == strain_rgb(float(best.curves.strain_at(name, 60.0)))), name
         moved += not np.allclose(np.asarray(before["props"]["points"]).reshape(pairs.shape), pairs)
     assert moved == len(expected)  # every bundle's tibial end moved with the knee
     assert latest(after, "SetOrientationMessage", "/tibia") is not None
@@ -146,10 +146,10 @@ def test_an_augmentation_shows_the_kept_native_bundle(knee):
     options = PlanOptions(bundles=["am_augmentation"], tibial_offsets_mm=[[0.0, 0.0], [-5.0, 0.0]], grafts=["native"],
                           tensions=[RestingLength(resting_length_change_pct=0.0)])
     scene = PlanScene(plan(*knees_for(knee), options, workers=1))
-    moved = next(c for c in scene.candidates if c["tibial_offset_mm"] == [-5.0, 0.0])
-    segments = scene.segments(moved["id"], 0.0)
+    moved = next(c for c in scene.candidates if c.tibial_offset_mm == [-5.0, 0.0])
+    segments = scene.segments(moved.id, 0.0)
     assert {"pACL", "graft_AM"} <= set(segments) and "aACL" not in segments
     # the kept bundle runs where the native one does, coloured by its own strain in this knee
     native = scene.segments(None, 0.0)["pACL"][0]
     assert np.allclose(segments["pACL"][0][0, 0], native[0, 0])
-    assert segments["pACL"][1] == strain_rgb(strain_at(moved["curves"], "pACL", 0.0))
+    assert segments["pACL"][1] == strain_rgb(float(moved.curves.strain_at("pACL", 0.0)))

@@ -92,7 +92,7 @@ def _progress_bar(fraction: float, message: str) -> None:
 
 
 def cmd_calibrate(args) -> int:
-    from .calibration import calibrate
+    from .calibration import GenericTwin, calibrate
     from .calibration.inputs import Patient, read_lachman, read_mri, read_patient
     from .knee.schema import write_spec
 
@@ -108,34 +108,34 @@ def cmd_calibrate(args) -> int:
     if sys.stderr.isatty():
         print(file=sys.stderr)
     summary = result.summary()
+    files = {}
     if args.out:
         out = Path(args.out)
-        twin = out.with_name(f"{out.stem}-intact-twin{out.suffix or '.toml'}")
-        write_spec(result.injured, out)
-        write_spec(result.intact_twin, twin)
-        summary["model_files"] = {"injured": str(out), "intact_twin": str(twin)}
+        files = {"injured": out, "intact_twin": out.with_name(f"{out.stem}-intact-twin{out.suffix or '.toml'}")}
+        write_spec(result.injured, files["injured"])
+        write_spec(result.intact_twin, files["intact_twin"])
     if args.json:
-        print(json.dumps(summary, indent=1))
+        extra = {"model_files": {k: str(v) for k, v in files.items()}} if files else {}
+        print(json.dumps(summary.model_dump(mode="json") | extra, indent=1))
         return 0
-    print(f"fit RMS {summary['rms_mm']:.3f} mm over {len(summary['points'])} points; {summary['starts']} starts, "
-          f"{summary['near_optimal']} near-optimal, {summary['evaluations']} simulations, "
-          f"{summary['elapsed_s']:.1f} s")
+    print(f"fit RMS {summary.rms_mm:.3f} mm over {len(summary.points)} points; {summary.starts} starts, "
+          f"{summary.near_optimal} near-optimal, {summary.evaluations} simulations, {summary.elapsed_s:.1f} s")
     print(f"{'force N':>8s} {'measured mm':>12s} {'fitted mm':>10s}")
-    for p in summary["points"]:
-        print(f"{p['force_n']:8.1f} {p['measured_mm']:12.2f} {p['fitted_mm']:10.2f}")
-    flagged = set(summary["unidentifiable"])
+    for p in summary.points:
+        print(f"{p.force_n:8.1f} {p.measured_mm:12.2f} {p.fitted_mm:10.2f}")
+    flagged = set(summary.unidentifiable)
     print(f"\n{'bundle':8s} {'k N':>8s} {'ref strain':>11s}   (* the test cannot identify it)")
-    for name, v in summary["parameters"].items():
+    for name, v in summary.parameters.items():
         k_flag = "*" if f"{name}.stiffness_n" in flagged else " "
         s_flag = "*" if f"{name}.reference_strain" in flagged else " "
-        print(f"{name:8s} {v['stiffness_n']:8.0f}{k_flag} {v['reference_strain']:10.3f}{s_flag}")
-    check = summary["dynamic_check"]
-    print(f"\ndynamic solver at the optimum: max difference {check['max_difference_mm']:.3f} mm "
-          f"({'agrees' if check['agrees'] else 'DISAGREES'})")
-    twin = summary["intact_twin"]
-    print("intact twin: " + (f"ACL fitted to the contralateral test, RMS {twin['rms_mm']:.3f} mm"
-                             if "rms_mm" in twin else twin["acl"]))
-    for label, path in summary.get("model_files", {}).items():
+        print(f"{name:8s} {v.stiffness_n:8.0f}{k_flag} {v.reference_strain:10.3f}{s_flag}")
+    check = summary.dynamic_check
+    print(f"\ndynamic solver at the optimum: max difference {check.max_difference_mm:.3f} mm "
+          f"({'agrees' if check.agrees else 'DISAGREES'})")
+    twin = summary.intact_twin
+    print("intact twin: " + (twin.acl if isinstance(twin, GenericTwin) else
+                             f"ACL fitted to the contralateral test, RMS {twin.rms_mm:.3f} mm"))
+    for label, path in files.items():
         print(f"wrote {label}: {path}")
     return 0
 
@@ -160,24 +160,24 @@ def cmd_plan(args) -> int:
     if sys.stderr.isatty():
         print(file=sys.stderr)
     if args.json:
-        print(json.dumps(result))
+        print(result.model_dump_json())
         return 0
     if args.table:
         print(strain_error_tables(result))
         return 0
-    ref = result["reference"]["lachman"]
-    print(f"{len(result['candidates'])} candidates in {result['elapsed_s']:.1f} s; intact knee: "
-          f"{ref['att_89_mm']:.2f} mm at 89 N, {ref['att_134_mm']:.2f} mm at 134 N")
+    ref = result.reference.lachman
+    print(f"{len(result.candidates)} candidates in {result.elapsed_s:.1f} s; intact knee: "
+          f"{ref.att_89_mm:.2f} mm at 89 N, {ref.att_134_mm:.2f} mm at 134 N")
     print(f"{'rank':>4s} {'candidate':24s} {'strain err':>10s} {'134 N diff':>10s} {'IKDC':>4s} {'gait peak':>9s} "
           f"{'slack':>6s} pareto")
-    for e in result["candidates"][: args.top]:
-        gait = e["activities"]["gait"]
-        print(f"{e['rank']:4d} {e['id']:24s} {e['ranking_error']:10.3f} {e['lachman']['difference_from_intact_mm']:+10.2f}"
-              f" {e['lachman']['ikdc_grade']:>4s} {gait['peak_graft_strain'] * 100:8.1f}% "
-              f"{gait['slack_fraction'] * 100:5.0f}% {'yes' if e['pareto'] else ''}")
-    print(f"\n{result['candidates'][0]['why']}")
-    for failure in result["failed"]:
-        print(f"not simulated: {failure['id']}: {failure['error']}")
+    for e in result.candidates[: args.top]:
+        gait = e.activities["gait"]
+        print(f"{e.rank:4d} {e.id:24s} {e.ranking_error:10.3f} {e.lachman.difference_from_intact_mm:+10.2f}"
+              f" {e.lachman.ikdc_grade:>4s} {gait.peak_graft_strain * 100:8.1f}% "
+              f"{gait.slack_fraction * 100:5.0f}% {'yes' if e.pareto else ''}")
+    print(f"\n{result.candidates[0].why}")
+    for failure in result.failed:
+        print(f"not simulated: {failure.id}: {failure.error}")
     return 0
 
 
@@ -268,16 +268,18 @@ def cmd_serve(args) -> int:
     return 0
 
 
-def _read_plan(path: str) -> dict:
+def _read_plan(path: str):
+    from pydantic import ValidationError
+
+    from .planning.result import PlanResult
+
     try:
-        plan = json.loads(Path(path).read_text())
+        return PlanResult.model_validate_json(Path(path).read_bytes())
     except FileNotFoundError:
         raise ValueError(f"plan: {path} not found") from None
-    except json.JSONDecodeError as err:
-        raise ValueError(f"plan: {path} is not JSON ({err})") from None
-    if not isinstance(plan, dict) or "candidates" not in plan or "knees" not in plan:
-        raise ValueError(f"plan: {path} is not what `acldss plan --json` prints")
-    return plan
+    except ValidationError as err:
+        raise ValueError(f"plan: {path} is not what `acldss plan --json` prints ({err.error_count()} problems, "
+                         f"the first: {err.errors()[0]['msg']})") from None
 
 
 def cmd_viewer(args) -> int:
@@ -313,21 +315,21 @@ def cmd_report_batch(args) -> int:
                      progress=_progress_bar)
     if sys.stderr.isatty():
         print(file=sys.stderr)
-    failed = [r for r in rows if r["status"] != "ok"]
+    failed = [r for r in rows if r.status != "ok"]
     print(f"{len(rows) - len(failed)} of {len(rows)} reports written to {args.out} (summary.csv)")
     for r in failed:
-        print(f"  {r['code']}: {r['error']}")
+        print(f"  {r.code}: {r.error}")
     return 0
 
 
 def _print_table(points, key, key_label):
-    names = list(points[0]["ligaments"])
+    names = list(points[0].ligaments)
     header = f"{key_label:>8s} {'ant mm':>7s} {'int deg':>8s} " + " ".join(f"{n:>13s}" for n in names)
     print(header)
     print(" " * 26 + " ".join(f"{'strain  N':>13s}" for _ in names))
     for p in points:
-        cells = " ".join(f"{p['ligaments'][n]['strain']:6.3f} {p['ligaments'][n]['force_n']:6.1f}" for n in names)
-        print(f"{p[key]:8.1f} {p['anterior_translation_mm']:7.2f} {p['internal_rotation_deg']:8.2f} {cells}")
+        cells = " ".join(f"{p.ligaments[n].strain:6.3f} {p.ligaments[n].force_n:6.1f}" for n in names)
+        print(f"{getattr(p, key):8.1f} {p.anterior_translation_mm:7.2f} {p.internal_rotation_deg:8.2f} {cells}")
 
 
 def cmd_graft_study(args) -> int:
@@ -337,13 +339,13 @@ def cmd_graft_study(args) -> int:
 
     result = graft_study(*knees_for(_model(args)), args.flexion)
     if args.json:
-        print(json.dumps(result, indent=1))
+        print(result.model_dump_json(indent=1))
         return 0
     print(f"Lachman at {args.flexion:g} deg, anterior translation (mm); dissertation Figure 3.4: a single anterior "
-          f"bundle holds the knee to about {result['dissertation']['single_bundle_at_100n_mm']:g} mm at 100 N, the "
+          f"bundle holds the knee to about {result.dissertation['single_bundle_at_100n_mm']:g} mm at 100 N, the "
           "posterior bundle adds little, the curve is very sensitive to resting length")
-    print(f"{'':38s}" + " ".join(f"{f:>6.0f} N" for f in result["force_n"]))
-    for label, curve in result["curves"].items():
+    print(f"{'':38s}" + " ".join(f"{f:>6.0f} N" for f in result.force_n))
+    for label, curve in result.curves.items():
         print(f"{label:38s}" + " ".join(f"{x:8.2f}" for x in curve))
     return 0
 
@@ -355,13 +357,12 @@ def cmd_simulate_lachman(args) -> int:
         return cmd_graft_study(args)
 
     result = lachman(_model(args), args.flexion, args.forces, args.solver, tone=args.tone)
-    result["tone"] = args.tone
     if args.json:
-        print(json.dumps(result, indent=1))
+        print(result.model_dump_json(indent=1))
     else:
         print(f"Lachman at {args.flexion:g} deg flexion, {args.solver} solver, {args.tone} patient, "
-              f"{result['elapsed_s'] * 1e3:.1f} ms")
-        _print_table(result["points"], "force_n", "force N")
+              f"{result.elapsed_s * 1e3:.1f} ms")
+        _print_table(result.points, "force_n", "force N")
     return 0
 
 
@@ -370,10 +371,10 @@ def cmd_simulate_flexion(args) -> int:
 
     result = passive_flexion(_model(args), args.start, args.stop, args.step)
     if args.json:
-        print(json.dumps(result, indent=1))
+        print(result.model_dump_json(indent=1))
     else:
-        print(f"passive flexion {args.start:g} -> {args.stop:g} deg, {result['elapsed_s'] * 1e3:.1f} ms")
-        _print_table(result["points"], "flexion_deg", "flex deg")
+        print(f"passive flexion {args.start:g} -> {args.stop:g} deg, {result.elapsed_s * 1e3:.1f} ms")
+        _print_table(result.points, "flexion_deg", "flex deg")
     return 0
 
 

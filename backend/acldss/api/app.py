@@ -13,6 +13,7 @@ from ..db.session import engine
 from ..jobs.queue import reachable
 from .frontend import mount as mount_frontend
 from .routers import auth, jobs, models, patients, reports, viewer
+from .schemas import Health, Readiness
 
 log = logging.getLogger("acldss.api")
 
@@ -31,21 +32,21 @@ def create_app() -> FastAPI:
         return JSONResponse({"detail": "the database is unavailable; try again shortly"}, status_code=503,
                             headers={"Retry-After": "5"})
 
-    @app.get("/healthz", tags=["health"])
+    @app.get("/healthz", tags=["health"], response_model=Health)
     async def healthz():
-        return {"status": "ok"}
+        return Health(status="ok")
 
-    @app.get("/readyz", tags=["health"])
+    @app.get("/readyz", tags=["health"], response_model=Readiness,
+             responses={503: {"model": Readiness, "description": "the database or the queue is unreachable"}})
     async def readyz():
-        checks = {"database": False, "queue": reachable()}
+        database = True
         try:
             with engine().connect() as connection:
                 connection.execute(text("SELECT 1"))
-            checks["database"] = True
         except DBAPIError:
-            pass
-        ready = all(checks.values())
-        return JSONResponse({"status": "ready" if ready else "not ready", **checks}, status_code=200 if ready else 503)
+            database = False
+        ready = Readiness(database=database, queue=reachable())
+        return JSONResponse(ready.model_dump(), status_code=200 if ready.status == "ready" else 503)
 
     mount_frontend(app)  # last: it serves / and everything no route above claims
     return app

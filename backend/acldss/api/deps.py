@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import time
 from collections.abc import AsyncIterator
+from typing import Annotated
 
-from fastapi import Depends, HTTPException, status
+from fastapi import Depends, Header, HTTPException, status
 from fastapi.security import OAuth2PasswordBearer
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -57,7 +58,11 @@ async def current_user(token: str | None = Depends(oauth2), session: Session = D
     return user
 
 
-async def admin(user: User = Depends(current_user)) -> User:
+SessionDep = Annotated[Session, Depends(db)]
+CurrentUser = Annotated[User, Depends(current_user)]
+
+
+async def admin(user: CurrentUser) -> User:
     if user.role != Role.ADMIN:
         raise HTTPException(status.HTTP_403_FORBIDDEN, "only an admin may do this")
     return user
@@ -83,3 +88,7 @@ async def paging(offset: int = 0, limit: int = 50) -> tuple[int, int]:
                             [{"loc": ["query", "limit" if offset >= 0 else "offset"],
                               "msg": "offset must be >= 0 and limit 1-500", "type": "value_error"}])
     return offset, limit
+
+
+PageDep = Annotated[tuple[int, int], Depends(paging)]
+IdempotencyKey = Annotated[str | None, Header(description="the same key returns the same job instead of a new one")]

@@ -6,13 +6,29 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Generic, Literal, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, computed_field
 
 from ..calibration.inputs import LachmanTest
-from ..db.models import Role
+from ..db.models import JobKind, JobStatus, Role
 from ..planning.candidates import PlanOptions
+from ..protocols.lachman import DEFAULT_FORCES_N
+from ..reports.batch import ReportRow
 
 T = TypeVar("T")
+
+
+class Health(BaseModel):
+    status: str
+
+
+class Readiness(BaseModel):
+    database: bool
+    queue: bool
+
+    @computed_field
+    @property
+    def status(self) -> str:
+        return "ready" if self.database and self.queue else "not ready"
 
 
 class PatientOut(BaseModel):
@@ -45,8 +61,8 @@ class JobCreated(BaseModel):
 
 class JobOut(BaseModel):
     id: str
-    kind: str
-    status: str
+    kind: JobKind
+    status: JobStatus
     progress: float
     message: str
     queue_position: int | None
@@ -56,6 +72,44 @@ class JobOut(BaseModel):
     patient_id: int | None
     created_at: datetime
     finished_at: datetime | None
+
+
+class JobListItem(BaseModel):
+    """One of a patient's jobs of a kind, in a list: where its result is once it has one."""
+
+    job_id: str
+    status: JobStatus
+    created_at: datetime
+    finished_at: datetime | None
+    result_url: str | None
+
+
+class ModelOut(BaseModel):
+    content_hash: str
+    kind: str  # generic, calibrated, intact_twin
+    patient_id: int | None
+    job_id: str | None = None
+    created_at: datetime | None = None
+    url: str
+
+
+class ViewerLink(BaseModel):
+    url: str
+    expires_in_s: int
+
+
+class BatchRowOut(ReportRow):
+    job_id: str
+    pdf_url: str | None = None
+
+
+class BatchOut(BaseModel):
+    batch_id: str
+    patients: int
+    finished: int
+    done: bool
+    rows: list[BatchRowOut]
+    summary_csv_url: str
 
 
 class CalibrationRequest(BaseModel):
@@ -73,8 +127,8 @@ class PlanRequest(BaseModel):
 class LachmanRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
     flexion_deg: Annotated[float, Field(ge=0.0, le=120.0)] = 25.0
-    forces_n: Annotated[list[Annotated[float, Field(ge=0.0, le=500.0)]], Field(min_length=1, max_length=20)] = [
-        0.0, 30.0, 67.0, 89.0, 100.0, 134.0]
+    forces_n: Annotated[list[Annotated[float, Field(ge=0.0, le=500.0)]], Field(min_length=1, max_length=20)] = list(
+        DEFAULT_FORCES_N)
     model: Literal["calibrated", "intact_twin", "generic"] = "calibrated"
 
 
@@ -88,7 +142,7 @@ class UserIn(BaseModel):
 class UserOut(BaseModel):
     id: int
     username: str
-    role: str
+    role: Role
 
 
 class TokenOut(BaseModel):

@@ -11,16 +11,69 @@ from datetime import UTC, datetime
 from importlib.metadata import version
 
 import numpy as np
+from pydantic import BaseModel
 
 from ..knee.model import KneeModel, acl_deficient, compile_model, with_bundle_parameters
+from ..knee.names import ACL
 from ..knee.schema import KneeSpec, Provenance
 from ..protocols.lachman import lachman
 from .fit import FitProblem, FitResult, fit
 from .inputs import LachmanTest, MriLengths, Patient
 from .personalise import personalise
 
-ACL = ("aACL", "pACL")
 DYNAMIC_AGREEMENT_MM = 0.2  # static and dynamic solvers agree within 0.1 mm on the generic knee
+
+
+class BundleFit(BaseModel):
+    stiffness_n: float
+    reference_strain: float
+    spread: dict[str, float]  # per parameter: the range the near-optimal starts cover (0-1 of its search range)
+
+
+class FitPoint(BaseModel):
+    force_n: float
+    measured_mm: float
+    fitted_mm: float
+    residual_mm: float
+
+
+class FitSummary(BaseModel):
+    """One fit of bundle parameters to one Lachman test."""
+
+    rms_mm: float
+    objective_mm2: float
+    starts: int
+    near_optimal: int
+    evaluations: int
+    failed_evaluations: int
+    elapsed_s: float
+    stopped: list[str]
+    flexion_deg: float
+    parameters: dict[str, BundleFit]
+    unidentifiable: list[str]  # "bundle.parameter" the test cannot pin down
+    points: list[FitPoint]
+
+
+class GenericTwin(BaseModel):
+    """The intact twin when no contralateral test was given: not fitted."""
+
+    fitted: bool = False
+    acl: str = "native: personalised generic ACL (Table 3.2 stiffness and reference strain; MRI length where given)"
+    secondary_restraints: str = "personalised generic (no contralateral test)"
+
+
+class DynamicCheck(BaseModel):
+    max_difference_mm: float
+    agrees: bool
+    dynamic_mm: list[float]
+
+
+class CalibrationSummary(FitSummary):
+    """The injured knee's fit, its dynamic re-check and the intact twin's fit."""
+
+    dynamic_check: DynamicCheck
+    intact_twin: FitSummary | GenericTwin
+    models: dict[str, str] | None = None  # content hashes, where the service stored the knees
 
 
 @dataclass
@@ -29,34 +82,28 @@ class Calibration:
     intact_twin: KneeSpec  # the same knee with a native ACL: planning's reference
     fit: FitResult
     twin_fit: FitResult | None
-    dynamic_check: dict
+    dynamic_check: DynamicCheck
 
-    def summary(self) -> dict:
-        out = _fit_summary(self.fit)
-        out["dynamic_check"] = self.dynamic_check
-        out["intact_twin"] = (_fit_summary(self.twin_fit) if self.twin_fit is not None else
-                              {"fitted": False, "acl": "native: personalised generic ACL (Table 3.2 stiffness "
-                                                       "and reference strain; MRI length where given)",
-                               "secondary_restraints": "personalised generic (no contralateral test)"})
-        return out
+    def summary(self) -> CalibrationSummary:
+        twin = _fit_summary(self.twin_fit) if self.twin_fit is not None else GenericTwin()
+        return CalibrationSummary(**dict(_fit_summary(self.fit)), dynamic_check=self.dynamic_check, intact_twin=twin)
 
 
-def _fit_summary(result: FitResult) -> dict:
+def _fit_summary(result: FitResult) -> FitSummary:
     p = result.problem
     spread = result.spreads()
     n = len(p.bundles)
-    parameters = result.parameters()
-    for i, name in enumerate(p.bundles):
-        parameters[name]["spread"] = {"stiffness": float(spread[i]), "reference_strain": float(spread[n + i])}
-    return {
-        "rms_mm": result.rms_mm, "objective_mm2": result.best.objective, "starts": len(result.starts),
-        "near_optimal": len(result.near_optimal), "evaluations": result.evaluations,
-        "failed_evaluations": sum(s.failures for s in result.starts), "elapsed_s": result.elapsed_s,
-        "stopped": sorted({s.stop for s in result.starts}), "flexion_deg": p.flexion_deg,
-        "parameters": parameters, "unidentifiable": result.unidentifiable(),
-        "points": [{"force_n": f, "measured_mm": m, "fitted_mm": float(x), "residual_mm": float(x - m)}
-                   for f, m, x in zip(p.forces_n, p.measured_mm, result.fitted_mm, strict=True)],
-    }
+    parameters = {name: BundleFit(**values, spread={"stiffness": float(spread[i]),
+                                                    "reference_strain": float(spread[n + i])})
+                  for i, (name, values) in enumerate(result.parameters().items())}
+    return FitSummary(
+        rms_mm=result.rms_mm, objective_mm2=result.best.objective, starts=len(result.starts),
+        near_optimal=len(result.near_optimal), evaluations=result.evaluations,
+        failed_evaluations=sum(s.failures for s in result.starts), elapsed_s=result.elapsed_s,
+        stopped=sorted({s.stop for s in result.starts}), flexion_deg=p.flexion_deg, parameters=parameters,
+        unidentifiable=result.unidentifiable(),
+        points=[FitPoint(force_n=f, measured_mm=m, fitted_mm=float(x), residual_mm=float(x - m))
+                for f, m, x in zip(p.forces_n, p.measured_mm, result.fitted_mm, strict=True)])
 
 
 def _problem(model: KneeModel, bundles, test: LachmanTest, **limits) -> FitProblem:
@@ -72,14 +119,13 @@ def inputs_hash(patient: Patient, mri: MriLengths | None, injured: LachmanTest,
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
-def _dynamic_check(knee: KneeModel, test: LachmanTest, fitted_mm: np.ndarray) -> dict:
+def _dynamic_check(knee: KneeModel, test: LachmanTest, fitted_mm: np.ndarray) -> DynamicCheck:
     """The optimum re-run with the forward-dynamics solver (settle, ramp, hold each level)."""
     forces = [pt.force_n for pt in test.points]
-    dynamic = lachman(knee, test.flexion_deg, forces, solver="dynamic")
-    translations = np.array([p["anterior_translation_mm"] for p in dynamic["points"]])
+    translations = np.array(lachman(knee, test.flexion_deg, forces, solver="dynamic").translations_mm())
     difference = float(np.max(np.abs(translations - fitted_mm)))
-    return {"max_difference_mm": difference, "agrees": difference <= DYNAMIC_AGREEMENT_MM,
-            "dynamic_mm": translations.tolist()}
+    return DynamicCheck(max_difference_mm=difference, agrees=difference <= DYNAMIC_AGREEMENT_MM,
+                        dynamic_mm=translations.tolist())
 
 
 def _with_provenance(spec: KneeSpec, generic: KneeSpec, digest: str, result: FitResult, label: str) -> KneeSpec:

@@ -24,9 +24,9 @@ from . import state
 
 log = logging.getLogger("acldss.jobs")
 REPORT_EVERY_S = 0.5
-# engine processes per job; 1 runs the job in the worker's own process (whose huey
-# process workers may not have children); more workers give more throughput instead
 def _processes() -> int:
+    """Engine processes per job: 1 runs the job in the worker's own process (huey's
+    process workers may not have children); more workers give more throughput instead."""
     return settings().job_processes
 
 
@@ -65,8 +65,8 @@ def _calibration(inputs: dict, reporter: Reporter) -> tuple[dict, list[KneeModel
         models.append(KneeModelRow(content_hash=compile_model(spec).content_hash, patient_id=inputs["patient_id"],
                                    kind=kind, spec_toml=dumps_spec(spec)))
     summary = result.summary()
-    summary["models"] = {row.kind: row.content_hash for row in models}
-    return summary, models
+    summary.models = {row.kind: row.content_hash for row in models}
+    return summary.model_dump(mode="json"), models
 
 
 def _plan(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
@@ -74,13 +74,13 @@ def _plan(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
     intact = compile_model(loads_spec(inputs["intact_model"]))
     result = plan(injured, intact, PlanOptions.model_validate(inputs["options"]), workers=_processes(),
                   progress=reporter.progress, cancel=reporter.cancel)
-    result["models"] = {"injured": injured.content_hash, "intact_twin": intact.content_hash}
-    return result, []
+    result.models = {"injured": injured.content_hash, "intact_twin": intact.content_hash}
+    return result.model_dump(mode="json"), []
 
 
 def _lachman(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
     knee = compile_model(loads_spec(inputs["model"]))
-    return lachman(knee, inputs["flexion_deg"], inputs["forces_n"]), []
+    return lachman(knee, inputs["flexion_deg"], inputs["forces_n"]).model_dump(mode="json"), []
 
 
 def _report(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
@@ -89,16 +89,16 @@ def _report(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
     import tempfile
     from pathlib import Path
 
-    from ..reports.batch import report_one
+    from ..reports.batch import ReportJobResult, report_one
 
     with tempfile.TemporaryDirectory() as folder:
         row = report_one((inputs["record"], folder, inputs["starts"], PlanOptions.model_validate(inputs["options"]),
                           inputs["report_date"]), progress=reporter.progress, cancel=reporter.cancel)
         files = {}
-        if row["status"] == "ok":
+        if row.status == "ok":
             for suffix in ("pdf", "html"):
-                files[suffix] = base64.b64encode((Path(folder) / f"{row['code']}.{suffix}").read_bytes()).decode()
-    return {"summary": row, "files": files}, []
+                files[suffix] = base64.b64encode((Path(folder) / f"{row.code}.{suffix}").read_bytes()).decode()
+    return ReportJobResult(summary=row, files=files).model_dump(mode="json"), []
 
 
 RUNNERS = {JobKind.CALIBRATION: _calibration, JobKind.PLAN: _plan, JobKind.LACHMAN: _lachman, JobKind.REPORT: _report}

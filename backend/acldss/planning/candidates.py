@@ -108,17 +108,6 @@ class Candidate(ClosedModel):
     graft: Literal["bptb", "hamstring", "quadriceps", "custom", "native"]
     stiffness_n_per_mm: Annotated[float, Field(gt=0.0)]
 
-    @classmethod
-    def from_entry(cls, entry: dict) -> Candidate:
-        """The candidate a plan's entry describes (plans before the kinds carry none)."""
-        tension = (Pretension(pretension_n=entry["pretension_n"], fixation_flexion_deg=entry["fixation_flexion_deg"])
-                   if "pretension_n" in entry else
-                   RestingLength(resting_length_change_pct=entry["resting_length_change_pct"]))
-        kind = entry.get("kind", "single" if entry["bundles"] == 1 else "double")
-        return cls(id=entry["id"], bundles=kind, tibial_offset_mm=entry["tibial_offset_mm"],
-                   femoral_offset_mm=entry["femoral_offset_mm"], tension=tension, graft=entry["graft"],
-                   stiffness_n_per_mm=entry["stiffness_n_per_mm"])
-
     def key(self, *model_hashes: str) -> str:
         """Cache key: the knees' content hashes and everything that defines the candidate."""
         text = json.dumps([model_hashes, self.model_dump(mode="json", exclude={"id"})], sort_keys=True)

@@ -8,12 +8,13 @@ sensitive to the resting length (as Bloemker et al. 2012 found).
 
 from __future__ import annotations
 
+from pydantic import BaseModel
+
 from ..knee.model import KneeModel, without
-from ..protocols.lachman import lachman
-from .candidates import Candidate, RestingLength
+from ..protocols.lachman import DEFAULT_FORCES_N, lachman
+from .candidates import NATIVE_ACL_STIFFNESS_N_PER_MM, Candidate, RestingLength
 from .graft import reconstructed
 
-FORCES_N = (0.0, 30.0, 67.0, 89.0, 100.0, 134.0)
 RESTING_LENGTH_CHANGES_PCT = (-4.0, -2.0, 2.0, 4.0)
 DISSERTATION = {"single_bundle_at_100n_mm": 2.7}
 
@@ -21,11 +22,18 @@ DISSERTATION = {"single_bundle_at_100n_mm": 2.7}
 def _native(kind: str, change_pct: float) -> Candidate:
     return Candidate(id=f"{kind}{change_pct:+g}", bundles=kind, tibial_offset_mm=[0.0, 0.0],
                      femoral_offset_mm=[0.0, 0.0, 0.0], tension=RestingLength(resting_length_change_pct=change_pct),
-                     graft="native", stiffness_n_per_mm=240.0)
+                     graft="native", stiffness_n_per_mm=NATIVE_ACL_STIFFNESS_N_PER_MM)
 
 
-def graft_study(injured: KneeModel, intact: KneeModel, flexion_deg: float = 25.0) -> dict:
-    """Curves (anterior translation, mm, at FORCES_N) by label: the intact knee, its
+class GraftStudy(BaseModel):
+    flexion_deg: float
+    force_n: list[float]
+    curves: dict[str, list[float]]  # anterior translation (mm) at each force, by knee
+    dissertation: dict[str, float]  # the figure's statements to compare with
+
+
+def graft_study(injured: KneeModel, intact: KneeModel, flexion_deg: float = 25.0) -> GraftStudy:
+    """Curves (anterior translation, mm, at the Lachman's load levels) by label: the intact knee, its
     anteromedial bundle alone (the posterior bundle cut), the single-bundle native graft
     (one bundle of the whole ACL's stiffness at the anteromedial attachments), the
     double-bundle native graft (the intact knee rebuilt), and that double graft with both
@@ -35,6 +43,5 @@ def graft_study(injured: KneeModel, intact: KneeModel, flexion_deg: float = 25.0
              "double-bundle native graft": reconstructed(injured, intact, _native("double", 0.0))}
     for change in RESTING_LENGTH_CHANGES_PCT:
         knees[f"double, resting length {change:+g} %"] = reconstructed(injured, intact, _native("double", change))
-    curves = {label: [p["anterior_translation_mm"] for p in lachman(knee, flexion_deg, list(FORCES_N))["points"]]
-              for label, knee in knees.items()}
-    return {"flexion_deg": flexion_deg, "force_n": list(FORCES_N), "curves": curves, "dissertation": DISSERTATION}
+    curves = {label: lachman(knee, flexion_deg, list(DEFAULT_FORCES_N)).translations_mm() for label, knee in knees.items()}
+    return GraftStudy(flexion_deg=flexion_deg, force_n=list(DEFAULT_FORCES_N), curves=curves, dissertation=DISSERTATION)

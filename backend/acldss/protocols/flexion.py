@@ -6,13 +6,25 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from pydantic import BaseModel
 
 from ..knee import equilibrium
 from ..knee.model import KneeModel
-from .readout import knee_state
+from .readout import KneeState, knee_state
 
 
-def passive_flexion(model: KneeModel, start_deg: float = 80.0, stop_deg: float = 0.0, step_deg: float = 1.0) -> dict:
+class FlexionPoint(KneeState):
+    flexion_deg: float
+    anterior_translation_mm: float  # the tibia's coordinate, not a reading from a start pose
+    internal_rotation_deg: float
+
+
+class FlexionResult(BaseModel):
+    elapsed_s: float
+    points: list[FlexionPoint]
+
+
+def passive_flexion(model: KneeModel, start_deg: float = 80.0, stop_deg: float = 0.0, step_deg: float = 1.0) -> FlexionResult:
     if step_deg <= 0:
         raise ValueError("step_deg: must be positive")
     for name, value in (("start_deg", start_deg), ("stop_deg", stop_deg)):
@@ -28,7 +40,6 @@ def passive_flexion(model: KneeModel, start_deg: float = 80.0, stop_deg: float =
         previous = angle
         state = knee_state(model, q)
         coords = state["coordinates"]
-        points.append({"flexion_deg": float(angle),
-                       "anterior_translation_mm": coords["anterior_translation_mm"],
-                       "internal_rotation_deg": coords["internal_rotation_deg"], **state})
-    return {"elapsed_s": time.perf_counter() - started, "points": points}
+        points.append(FlexionPoint(flexion_deg=float(angle), anterior_translation_mm=coords["anterior_translation_mm"],
+                                   internal_rotation_deg=coords["internal_rotation_deg"], **state))
+    return FlexionResult(elapsed_s=time.perf_counter() - started, points=points)

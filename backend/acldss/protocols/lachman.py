@@ -13,6 +13,7 @@ import time
 from functools import partial
 
 import numpy as np
+from pydantic import BaseModel
 
 from ..knee import equilibrium
 from ..knee.dynamics import ForwardSimulation
@@ -20,9 +21,13 @@ from ..knee.equilibrium import ConvergenceError
 from ..knee.forces import ExternalLoad, evaluate
 from ..knee.kinematics import FLEXION, tibia_pose
 from ..knee.model import KneeModel, with_activation
-from .readout import knee_state
+from ..knee.names import ACL
+from .readout import KneeState, knee_state
 
+# The load levels every Lachman in the package reads: the KT-1000's 67, 89 (20 lb) and
+# 134 N (30 lb, its maximum manual force) and steps between them.
 DEFAULT_FORCES_N = (0.0, 30.0, 67.0, 89.0, 100.0, 134.0)
+MAX_MANUAL_FORCE_N = 134.0
 ANTERIOR = np.array([1.0, 0.0, 0.0])
 # Muscle tone during the test.  "relaxed" is the model file's own (the generic knee's
 # relaxed resting tone); "guarding" is a patient who tightens the hamstrings against the
@@ -62,22 +67,43 @@ def _check_forces(forces_n) -> list[float]:
     return forces
 
 
-def _result(model, flexion_deg, solver, q0, levels, started, extra=None) -> dict:
+class LachmanPoint(KneeState):
+    force_n: float
+    anterior_translation_mm: float  # the arthrometer's reading: from the unloaded pose
+    internal_rotation_deg: float
+
+
+class LachmanResult(BaseModel):
+    flexion_deg: float
+    solver: str
+    elapsed_s: float
+    points: list[LachmanPoint]
+    tone: str = "relaxed"
+    # the dynamic solver's own figures
+    force_evaluations: int | None = None
+    settle_s: float | None = None
+    ramp_s: float | None = None
+    hold_s: float | None = None
+
+    def translations_mm(self) -> list[float]:
+        return [p.anterior_translation_mm for p in self.points]
+
+    def at(self, force_n: float) -> float:
+        """The anterior translation read at one of the test's load levels."""
+        for p in self.points:
+            if p.force_n == force_n:
+                return p.anterior_translation_mm
+        raise KeyError(f"no reading at {force_n:g} N")
+
+
+def _result(model, flexion_deg, solver, q0, levels, started, **extra) -> LachmanResult:
     points = []
     for force, q in levels:
         state = knee_state(model, q, lachman_load(model, force))
-        coords = state["coordinates"]
-        points.append({
-            "force_n": force,
-            "anterior_translation_mm": anterior_translation_mm(model, q0, q),
-            "internal_rotation_deg": coords["internal_rotation_deg"],
-            "contact_force_n": state["contact_force_n"],
-            **state,
-        })
-    out = {"flexion_deg": flexion_deg, "solver": solver, "elapsed_s": time.perf_counter() - started,
-           "points": points}
-    out.update(extra or {})
-    return out
+        points.append(LachmanPoint(force_n=force, anterior_translation_mm=anterior_translation_mm(model, q0, q),
+                                   internal_rotation_deg=state["coordinates"]["internal_rotation_deg"], **state))
+    return LachmanResult(flexion_deg=flexion_deg, solver=solver, elapsed_s=time.perf_counter() - started,
+                         points=points, **extra)
 
 
 def lachman_poses(model: KneeModel, flexion_deg: float, forces: list[float],
@@ -109,7 +135,7 @@ def lachman_poses(model: KneeModel, flexion_deg: float, forces: list[float],
     return q0, poses
 
 
-def lachman_static(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N) -> dict:
+def lachman_static(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N) -> LachmanResult:
     started = time.perf_counter()
     forces = _check_forces(forces_n)
     q0, poses = lachman_poses(model, flexion_deg, forces)
@@ -118,7 +144,7 @@ def lachman_static(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT
 
 def lachman_dynamic(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N,
                     settle_s: float = 0.5, ramp_s: float = 1.0, hold_s: float = 0.3,
-                    settled_speed_mm_s: float = 0.5) -> dict:
+                    settled_speed_mm_s: float = 0.5) -> LachmanResult:
     """Settle at zero load, then ramp the force up over ``ramp_s`` in total, holding each
     level (in spans of ``hold_s``, until the tibia is still) before reading it (``hold_s=0``: one continuous ramp, read as
     the force passes each level).  The knee starts from its pose at full extension turned to
@@ -145,7 +171,7 @@ def lachman_dynamic(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAUL
         levels.append((force, q))
         previous = force
     return _result(model, flexion_deg, "dynamic", q0, levels, started,
-                   {"force_evaluations": sim.evaluations, "settle_s": settle_s, "ramp_s": ramp_s, "hold_s": hold_s})
+                   force_evaluations=sim.evaluations, settle_s=settle_s, ramp_s=ramp_s, hold_s=hold_s)
 
 
 MAX_HOLDS = 8
@@ -169,7 +195,7 @@ def acl_load_share(model: KneeModel, flexion_deg: float, force_n: float) -> floa
     their tensions' component against the load, over the load."""
     q0 = equilibrium.unloaded_pose(model, np.radians(flexion_deg))
     q1 = equilibrium.follow_load(model, q0, partial(lachman_load, model), 0.0, force_n)
-    acl = [model.bundles.names.index(name) for name in ("aACL", "pACL")]
+    acl = [model.bundles.names.index(name) for name in ACL]
     tibial = np.array([model.spec.ligaments[i].tibia_mm for i in acl]) * 1e-3
     femoral = np.array([model.spec.ligaments[i].femur_mm for i in acl]) * 1e-3
 
@@ -183,12 +209,15 @@ def acl_load_share(model: KneeModel, flexion_deg: float, force_n: float) -> floa
 
 
 def lachman(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N, solver: str = "static",
-            tone: str = "relaxed", **options) -> dict:
+            tone: str = "relaxed", **options) -> LachmanResult:
     if not 0.0 <= flexion_deg <= 120.0:
         raise ValueError("flexion_deg: must lie between 0 and 120 deg")
+    if solver not in ("static", "dynamic"):
+        raise ValueError("solver: must be 'static' or 'dynamic'")
     model = with_tone(model, tone)
     if solver == "static":
-        return lachman_static(model, flexion_deg, forces_n)
-    if solver == "dynamic":
-        return lachman_dynamic(model, flexion_deg, forces_n, **options)
-    raise ValueError("solver: must be 'static' or 'dynamic'")
+        result = lachman_static(model, flexion_deg, forces_n)
+    else:
+        result = lachman_dynamic(model, flexion_deg, forces_n, **options)
+    result.tone = tone
+    return result

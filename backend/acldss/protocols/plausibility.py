@@ -59,22 +59,17 @@ PUBLISHED = {
 }
 
 
-def _at(result: dict, force: float) -> float:
-    return next(p["anterior_translation_mm"] for p in result["points"] if p["force_n"] == force)
-
-
 def figures(knee: KneeModel) -> dict:
     """The knee's plausibility figures (intact and ACL-deficient Lachman-type tests across
     flexion, ACL load shares, screw-home), keyed as ``PUBLISHED``, plus the curves."""
     deficient = acl_deficient(knee)
     def curve(model, angle):
         result = lachman(model, angle, list(FORCES_N))
-        return {f: _at(result, f) for f in FORCES_N[1:]}
+        return {f: result.at(f) for f in FORCES_N[1:]}
 
     intact_curve = {angle: curve(knee, angle) for angle in ANGLES_DEG}
     deficient_curve = {angle: curve(deficient, angle) for angle in ANGLES_DEG}
-    sweep = passive_flexion(knee, 90.0, 0.0, 1.0)["points"]
-    rotation = {p["flexion_deg"]: p["internal_rotation_deg"] for p in sweep}
+    rotation = {p.flexion_deg: p.internal_rotation_deg for p in passive_flexion(knee, 90.0, 0.0, 1.0).points}
     peak = max(ANGLES_DEG, key=lambda a: deficient_curve[a][134.0])
     return {
         "intact_89n_25deg_mm": intact_curve[25.0][89.0],

@@ -4,6 +4,7 @@ strain and force, contact force, muscle forces."""
 from __future__ import annotations
 
 import numpy as np
+from pydantic import BaseModel
 
 from ..knee.forces import ExternalLoad, evaluate
 from ..knee.kinematics import COORDINATES
@@ -30,6 +31,27 @@ def coordinates_clinical(q: np.ndarray, side: str = "right") -> dict[str, float]
         value = q[i] * 1e3 if i < 3 else np.degrees(q[i])
         out[CLINICAL_NAMES[name]] = float(-value if side == "left" and name in MIRRORED else value)
     return out
+
+
+class LigamentState(BaseModel):
+    strain: float
+    force_n: float
+    length_mm: float
+
+
+class MuscleState(BaseModel):
+    force_n: float
+
+
+class KneeState(BaseModel):
+    """One pose as every protocol reports it (coordinates keyed by CLINICAL_NAMES' values)."""
+
+    coordinates: dict[str, float]
+    ligaments: dict[str, LigamentState]
+    muscles: dict[str, MuscleState]
+    contact_force_n: float
+    contact_center_of_pressure_mm: list[float] | None
+    contact_peak_pressure_mpa: float
 
 
 def knee_state(model: KneeModel, q: np.ndarray, load: ExternalLoad | None = None) -> dict:

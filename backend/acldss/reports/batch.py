@@ -15,6 +15,8 @@ import json
 from datetime import date
 from pathlib import Path
 
+from pydantic import BaseModel
+
 from ..calibration import calibrate
 from ..calibration.inputs import LachmanTest, MriLengths, PatientIn
 from ..knee.model import compile_model
@@ -29,8 +31,27 @@ from .render import write_html, write_pdf
 CSV_REQUIRED = ("code", "birth_year", "sex", "height_m", "mass_kg", "injured_side", "knee", "device", "flexion_deg",
                 "force_n", "anterior_translation_mm")
 MRI_COLUMNS = ("acl_length_mm", "pcl_length_mm", "mcl_length_mm", "lcl_length_mm")
-SUMMARY_COLUMNS = ("code", "recommended_candidate", "laxity_difference_mm", "ikdc_grade", "fit_rms_mm", "status",
-                   "error", "pdf")
+
+
+class ReportRow(BaseModel):
+    """One patient's line of a batch summary (summary.csv's columns)."""
+
+    code: str
+    recommended_candidate: str | None = None
+    laxity_difference_mm: float | None = None
+    ikdc_grade: str | None = None
+    fit_rms_mm: float | None = None
+    status: str  # ok, error (a job not yet finished: its job status)
+    error: str = ""
+    pdf: str | None = None
+
+
+class ReportJobResult(BaseModel):
+    summary: ReportRow
+    files: dict[str, str]  # "pdf", "html": base64
+
+
+SUMMARY_COLUMNS = tuple(ReportRow.model_fields)
 
 
 def read_patients(source: str | Path) -> list[dict]:
@@ -66,11 +87,11 @@ def read_patients(source: str | Path) -> list[dict]:
             for p in patients.values()]
 
 
-def report_one(task, progress=None, cancel=None) -> dict:
+def report_one(task, progress=None, cancel=None) -> ReportRow:
     """One patient: calibrated, planned and reported into ``out_dir``; the summary row."""
     record, out_dir, starts, options, report_date = task
     code = str(record.get("code", "?"))
-    row = {"code": code, "status": "error"}
+    row = ReportRow(code=code, status="error")
     try:
         if "_error" in record:
             raise ValueError(record["_error"])
@@ -86,21 +107,22 @@ def report_one(task, progress=None, cancel=None) -> dict:
                                 progress=None if progress is None else lambda f, m: progress(0.6 * f, m), cancel=cancel)
         planned = plan(compile_model(calibration.injured), compile_model(calibration.intact_twin), options, workers=1,
                        progress=None if progress is None else lambda f, m: progress(0.6 + 0.35 * f, m), cancel=cancel)
-        planned["models"] = {"injured": compile_model(calibration.injured).content_hash}
+        planned.models = {"injured": compile_model(calibration.injured).content_hash}
         content = report_content(code, patient, tests, mri, calibration.summary(), planned, report_date)
         pdf = write_pdf(content, Path(out_dir) / f"{code}.pdf")
         write_html(content, Path(out_dir) / f"{code}.html")
-        best = planned["candidates"][0]
-        row.update(recommended_candidate=best["id"], laxity_difference_mm=round(best["lachman"]["difference_from_intact_mm"], 2),
-                   ikdc_grade=best["lachman"]["ikdc_grade"], fit_rms_mm=round(calibration.fit.rms_mm, 3),
-                   status="ok", error="", pdf=pdf.name)
+        best = planned.candidates[0]
+        row = ReportRow(code=code, recommended_candidate=best.id,
+                        laxity_difference_mm=round(best.lachman.difference_from_intact_mm, 2),
+                        ikdc_grade=best.lachman.ikdc_grade, fit_rms_mm=round(calibration.fit.rms_mm, 3), status="ok",
+                        pdf=pdf.name)
     except Exception as err:  # noqa: BLE001 - one patient's failure must not stop the batch
-        row["error"] = classify(err).text
+        row.error = classify(err).text
     return row
 
 
 def run_batch(source, out_dir, workers: int | None = None, starts: int = 8, options: PlanOptions | None = None,
-              report_date: str | None = None, progress=None) -> list[dict]:
+              report_date: str | None = None, progress=None) -> list[ReportRow]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     report_date = report_date or date.today().isoformat()
@@ -111,5 +133,5 @@ def run_batch(source, out_dir, workers: int | None = None, starts: int = 8, opti
         writer = csv.DictWriter(handle, SUMMARY_COLUMNS)
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: row.get(k, "") for k in SUMMARY_COLUMNS})
+            writer.writerow({k: "" if v is None else v for k, v in row.model_dump().items()})
     return rows

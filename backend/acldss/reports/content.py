@@ -8,7 +8,12 @@ import hashlib
 import json
 from importlib.metadata import version
 
+from pydantic import BaseModel
+
+from ..calibration import CalibrationSummary, FitSummary
 from ..calibration.inputs import LachmanTest, MriLengths, Patient
+from ..planning.candidates import Candidate
+from ..planning.result import ActivityStrains, LachmanAssessment, LachmanCurve, PlanResult, ReferenceLachman
 from ..planning.table import KIND_LABEL
 
 TOP = 5
@@ -23,41 +28,90 @@ def digest(data) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+class TopCandidate(BaseModel):
+    rank: int
+    id: str
+    strain_error: float
+    difference_from_intact_mm: float
+    ikdc_grade: str
+    gait_peak_graft_strain: float
+    why: str
+
+
+class GridRow(BaseModel):
+    tibial_offset_mm: list[float]
+    errors: dict[str, float | None]
+
+
+class StrainErrorGrid(BaseModel):
+    """Table 3.4 for the recommended candidate's setting: a row per tibial position."""
+
+    setting: str
+    rows: list[GridRow]
+
+
+class ReportCurves(BaseModel):
+    flexion_deg: list[float]
+    graft_AM: list[float]  # noqa: N815 - the bundle's name
+    intact_aACL: list[float]  # noqa: N815
+    lachman: dict[str, LachmanCurve]  # candidate, intact, acl_deficient
+
+
+class ReportProvenance(BaseModel):
+    acldss_version: str
+    inputs_hash: str
+    calibrated_model_hash: str | None
+    plan_hash: str
+    date: str
+
+
+class ReportContent(BaseModel):
+    """Everything a report states; the PDF and the HTML render only this."""
+
+    code: str
+    date: str
+    inputs: dict  # the patient, the tests and the MRI lengths as entered (JSON)
+    calibration: FitSummary
+    reference: ReferenceLachman
+    recommended: str
+    top: list[TopCandidate]
+    table_3_4: StrainErrorGrid
+    curves: ReportCurves
+    lachman: LachmanAssessment
+    activities: dict[str, ActivityStrains]  # without the per-cent graft strains
+    knees: dict[str, str]
+    recommended_candidate: Candidate
+    kept_native: list[str]
+    provenance: ReportProvenance
+    limits: str
+
+
 def report_content(code: str, patient: Patient, tests: list[LachmanTest], mri: MriLengths | None,
-                   calibration: dict, plan: dict, report_date: str) -> dict:
-    best = plan["candidates"][0]
-    grid = [c for c in plan["candidates"] if c.get("kind", c["bundles"]) == best.get("kind", best["bundles"])
-            and c["graft"] == best["graft"] and c.get("pretension_n") == best.get("pretension_n")]
+                   calibration: CalibrationSummary, plan: PlanResult, report_date: str) -> ReportContent:
+    best = plan.candidates[0]
+    grid = [c for c in plan.candidates if (c.kind, c.graft, c.tension_value) == (best.kind, best.graft,
+                                                                                   best.tension_value)]
     inputs = {"patient": patient.model_dump(mode="json", by_alias=True), "tests": [t.model_dump(mode="json") for t in tests],
               "mri": mri.model_dump(mode="json") if mri else None}
-    return {
-        "code": code, "date": report_date,
-        "inputs": inputs,
-        "calibration": {k: calibration[k] for k in ("rms_mm", "points", "parameters", "unidentifiable", "starts",
-                                                    "near_optimal")},
-        "reference": plan["reference"]["lachman"],
-        "recommended": best["id"],
-        "top": [{"rank": c["rank"], "id": c["id"], "strain_error": c["ranking_error"],
-                 "difference_from_intact_mm": c["lachman"]["difference_from_intact_mm"],
-                 "ikdc_grade": c["lachman"]["ikdc_grade"], "gait_peak_graft_strain":
-                 c["activities"]["gait"]["peak_graft_strain"], "why": c["why"]} for c in plan["candidates"][:TOP]],
-        "table_3_4": {"setting": f"{KIND_LABEL[best.get('kind', 'single' if best['bundles'] == 1 else 'double')]}, "
-                                 f"{best['graft']}, "
-                                 f"{best.get('pretension_n', best.get('resting_length_change_pct'))}",
-                      "rows": [{"tibial_offset_mm": c["tibial_offset_mm"], "errors": c["strain_error"]} for c in grid]},
-        "curves": {"flexion_deg": best["curves"]["flexion_deg"], "graft_AM": best["curves"]["strain"]["graft_AM"],
-                   "intact_aACL": plan["reference"]["curves"]["strain"]["aACL"],
-                   "lachman": {"candidate": best["curves"]["lachman"], "intact": plan["reference"]["curves"]["lachman"],
-                               "acl_deficient": plan["acl_deficient"]["curves"]["lachman"]}},
-        "lachman": best["lachman"], "activities": {a: {k: v for k, v in e.items() if k != "graft_strain"}
-                                                   for a, e in best["activities"].items()},
-        "knees": plan["knees"], "recommended_candidate": {k: best[k] for k in (
-            "bundles", "tibial_offset_mm", "femoral_offset_mm", "graft", "stiffness_n_per_mm")} | {
-            k: best[k] for k in ("pretension_n", "fixation_flexion_deg", "resting_length_change_pct", "kind",
-                                 "kept_native") if k in best},
-        "provenance": {"acldss_version": version("acldss"), "inputs_hash": digest(inputs),
-                       "calibrated_model_hash": plan.get("models", {}).get("injured"),
-                       "plan_hash": digest([c["id"] for c in plan["candidates"]] + [plan["options"]]),
-                       "date": report_date},
-        "limits": LIMITS,
-    }
+    reference = plan.reference
+    return ReportContent(
+        code=code, date=report_date, inputs=inputs, calibration=FitSummary(**dict(calibration)),
+        reference=reference.lachman, recommended=best.id,
+        top=[TopCandidate(rank=c.rank, id=c.id, strain_error=c.ranking_error,
+                          difference_from_intact_mm=c.lachman.difference_from_intact_mm, ikdc_grade=c.lachman.ikdc_grade,
+                          gait_peak_graft_strain=c.activities["gait"].peak_graft_strain, why=c.why)
+             for c in plan.candidates[:TOP]],
+        table_3_4=StrainErrorGrid(setting=f"{KIND_LABEL[best.kind]}, {best.graft}, {best.tension_value}",
+                                  rows=[GridRow(tibial_offset_mm=c.tibial_offset_mm, errors=c.strain_error) for c in grid]),
+        curves=ReportCurves(flexion_deg=best.curves.flexion_deg, graft_AM=best.curves.strain["graft_AM"],
+                            intact_aACL=reference.curves.strain["aACL"],
+                            lachman={"candidate": best.curves.lachman, "intact": reference.curves.lachman,
+                                     "acl_deficient": plan.acl_deficient.curves.lachman}),
+        lachman=best.lachman,
+        activities={a: e.model_copy(update={"graft_strain": None}) for a, e in best.activities.items()},
+        knees=plan.knees, recommended_candidate=best.candidate(), kept_native=best.kept_native,
+        provenance=ReportProvenance(
+            acldss_version=version("acldss"), inputs_hash=digest(inputs),
+            calibrated_model_hash=(plan.models or {}).get("injured"),
+            plan_hash=digest([c.id for c in plan.candidates] + [plan.options.model_dump(mode="json")]), date=report_date),
+        limits=LIMITS)

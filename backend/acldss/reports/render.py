@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -16,12 +17,14 @@ import numpy as np  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
 from ..knee.model import compile_model  # noqa: E402
+from ..knee.names import ACL, LIGAMENTS  # noqa: E402
 from ..knee.schema import loads_spec  # noqa: E402
-from ..planning.candidates import Candidate  # noqa: E402
 from ..planning.graft import graft_bundles  # noqa: E402
+from .content import ReportContent  # noqa: E402
 
 A4 = (8.27, 11.69)
-LIGAMENTS = ["aACL", "pACL", "aPCL", "pPCL", "aMCL", "iMCL", "pMCL", "aDMCL", "pDMCL", "LCL", "total"]
+MEDIA_TYPES = {"pdf": "application/pdf", "html": "text/html; charset=utf-8"}
+COLUMNS = [*LIGAMENTS, "total"]
 
 
 def _text_page(pdf, title, lines):
@@ -57,53 +60,51 @@ def _table(ax, header, rows, title):
     t.scale(1.0, 1.2)
 
 
-def _figures(c: dict):
+def _figures(c: ReportContent):
     """(title, figure) pairs: the plots and the tables, in page order."""
-    cal = c["calibration"]
+    cal = c.calibration
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=A4, gridspec_kw={"height_ratios": [1, 1.3]})
-    measured = [p["measured_mm"] for p in cal["points"]]
-    ax1.plot(measured, [p["force_n"] for p in cal["points"]], "o", label="measured")
-    ax1.plot([p["fitted_mm"] for p in cal["points"]], [p["force_n"] for p in cal["points"]], "-", label="fitted")
-    ax1.set(xlabel="anterior translation (mm)", ylabel="force (N)", title=f"Calibration fit: RMS {cal['rms_mm']:.2f} mm")
+    forces = [p.force_n for p in cal.points]
+    ax1.plot([p.measured_mm for p in cal.points], forces, "o", label="measured")
+    ax1.plot([p.fitted_mm for p in cal.points], forces, "-", label="fitted")
+    ax1.set(xlabel="anterior translation (mm)", ylabel="force (N)", title=f"Calibration fit: RMS {cal.rms_mm:.2f} mm")
     ax1.legend()
-    flagged = set(cal["unidentifiable"])
-    rows = [[b, f"{p['stiffness_n']:.0f}{' *' if f'{b}.stiffness_n' in flagged else ''}",
-             f"{p['reference_strain']:.3f}{' *' if f'{b}.reference_strain' in flagged else ''}"]
-            for b, p in cal["parameters"].items()]
+    flagged = set(cal.unidentifiable)
+    rows = [[b, f"{p.stiffness_n:.0f}{' *' if f'{b}.stiffness_n' in flagged else ''}",
+             f"{p.reference_strain:.3f}{' *' if f'{b}.reference_strain' in flagged else ''}"]
+            for b, p in cal.parameters.items()]
     _table(ax2, ["bundle", "stiffness (N/strain)", "reference strain"], rows,
            "Fitted parameters (* not identifiable from the test: read nothing into it)")
     yield "calibration", fig
 
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=A4)
-    rows = [[t["rank"], t["id"], f"{t['strain_error']:.2f}", f"{t['difference_from_intact_mm']:+.1f}", t["ikdc_grade"],
-             f"{t['gait_peak_graft_strain'] * 100:.1f} %"] for t in c["top"]]
+    rows = [[t.rank, t.id, f"{t.strain_error:.2f}", f"{t.difference_from_intact_mm:+.1f}", t.ikdc_grade,
+             f"{t.gait_peak_graft_strain * 100:.1f} %"] for t in c.top]
     _table(ax1, ["rank", "candidate", "strain error", "134 N vs intact (mm)", "IKDC", "gait peak graft strain"], rows,
-           f"Top candidates; recommended: {c['recommended']}")
-    grid = c["table_3_4"]["rows"]
-    cells = [[f"[{r['tibial_offset_mm'][0]:+.1f}, {r['tibial_offset_mm'][1]:+.1f}]"] +
-             ["—" if r["errors"][k] is None else f"{r['errors'][k]:.2f}" for k in LIGAMENTS] for r in grid]
-    _table(ax2, ["offset mm"] + LIGAMENTS, cells, f"Table 3.4 grid ({c['table_3_4']['setting']})")
+           f"Top candidates; recommended: {c.recommended}")
+    cells = [[f"[{r.tibial_offset_mm[0]:+.1f}, {r.tibial_offset_mm[1]:+.1f}]"] +
+             ["—" if r.errors[k] is None else f"{r.errors[k]:.2f}" for k in COLUMNS] for r in c.table_3_4.rows]
+    _table(ax2, ["offset mm"] + COLUMNS, cells, f"Table 3.4 grid ({c.table_3_4.setting})")
     yield "candidates", fig
 
     fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=A4)
-    cv = c["curves"]
-    ax1.plot(cv["flexion_deg"], cv["graft_AM"], label=f"graft AM ({c['recommended']})")
-    ax1.plot(cv["flexion_deg"], cv["intact_aACL"], "--", label="intact aACL")
+    cv = c.curves
+    ax1.plot(cv.flexion_deg, cv.graft_AM, label=f"graft AM ({c.recommended})")
+    ax1.plot(cv.flexion_deg, cv.intact_aACL, "--", label="intact aACL")
     ax1.set(xlabel="flexion (deg)", ylabel="strain", xlim=(0, 80), title="Strain against flexion")
     ax1.legend()
     for key, style in (("intact", "--"), ("acl_deficient", ":"), ("candidate", "-")):
-        curve = cv["lachman"][key]
-        ax2.plot(curve["anterior_translation_mm"], curve["force_n"], style, label=key.replace("_", "-"))
+        curve = cv.lachman[key]
+        ax2.plot(curve.anterior_translation_mm, curve.force_n, style, label=key.replace("_", "-"))
     ax2.set(xlabel="anterior translation (mm)", ylabel="force (N)",
-            title=f"Predicted Lachman: IKDC {c['lachman']['ikdc_grade']} "
-                  f"({c['lachman']['difference_from_intact_mm']:+.1f} mm vs intact at 134 N)")
+            title=f"Predicted Lachman: IKDC {c.lachman.ikdc_grade} "
+                  f"({c.lachman.difference_from_intact_mm:+.1f} mm vs intact at 134 N)")
     ax2.legend()
-    acts = c["activities"]
-    names = sorted(acts["gait"]["peak_strain"])
+    names = sorted(c.activities["gait"].peak_strain)
     x = np.arange(len(names))
-    for k, (activity, entry) in enumerate(acts.items()):
-        ax3.bar(x + 0.4 * k, [entry["peak_strain"][n] for n in names], 0.4, label=f"{activity} (graft peak "
-                f"{entry['peak_graft_strain'] * 100:.1f} %, slack {entry['slack_fraction'] * 100:.0f} %)")
+    for k, (activity, entry) in enumerate(c.activities.items()):
+        ax3.bar(x + 0.4 * k, [entry.peak_strain[n] for n in names], 0.4, label=f"{activity} (graft peak "
+                f"{entry.peak_graft_strain * 100:.1f} %, slack {entry.slack_fraction * 100:.0f} %)")
     ax3.set_xticks(x + 0.2, names)
     ax3.set(ylabel="peak strain", title="Activity strains of the other ligaments")
     ax3.legend(fontsize=7)
@@ -113,54 +114,52 @@ def _figures(c: dict):
     yield "graft in 3D", _graft_3d(c)
 
 
-def _graft_3d(c: dict):
-    intact = compile_model(loads_spec(c["knees"]["intact"]))
-    r = c["recommended_candidate"]
-    candidate = Candidate.from_entry({**r, "id": c["recommended"]})
+def _graft_3d(c: ReportContent):
+    intact = compile_model(loads_spec(c.knees["intact"]))
     fig = plt.figure(figsize=A4)
     ax = fig.add_subplot(projection="3d")
-    kept = set(r.get("kept_native", []))
+    kept = set(c.kept_native)
     for b in intact.spec.ligaments:
-        if b.name not in ("aACL", "pACL") or b.name in kept:
+        if b.name not in ACL or b.name in kept:
             ax.plot(*np.array([b.femur_mm, b.tibia_mm]).T[[0, 2, 1]], color="0.6",
                     **({"label": f"{b.name} (native, kept)"} if b.name in kept else {}))
-    for b in graft_bundles(intact, candidate):
+    for b in graft_bundles(intact, c.recommended_candidate):
         ax.plot(*np.array([b.femur_mm, b.tibia_mm]).T[[0, 2, 1]], color="red", linewidth=3, label=b.name)
     for comp in intact.spec.contact.compartments:
         u = np.linspace(0, 2 * np.pi, 30)
         cx, cy, cz = comp.condyle_center_mm
         ax.plot(cx + comp.condyle_radius_mm * np.cos(u), cz + 0 * u, cy + comp.condyle_radius_mm * np.sin(u), color="0.8")
     ax.set(xlabel="anterior (mm)", ylabel="lateral (mm)", zlabel="superior (mm)",
-           title=f"Recommended graft {c['recommended']} at full extension")
+           title=f"Recommended graft {c.recommended} at full extension")
     ax.view_init(elev=10, azim=-60)
     ax.legend()
     return fig
 
 
-def _summary_lines(c: dict) -> list[str]:
-    p = c["inputs"]["patient"]
-    lines = [f"Patient {c['code']} · report date {c['date']}",
+def _summary_lines(c: ReportContent) -> list[str]:
+    p = c.inputs["patient"]
+    lines = [f"Patient {c.code} · report date {c.date}",
              f"Height {p['height_m']} m, mass {p['mass_kg']} kg, injured side {p['injured_side']}"
              + (f", {p['sex']}, born {p['birth_year']}" if p.get("sex") else ""),
-             "MRI lengths: " + (", ".join(f"{k} {v} mm" for k, v in (c["inputs"]["mri"] or {}).items() if v) or "none")]
-    for t in c["inputs"]["tests"]:
+             "MRI lengths: " + (", ".join(f"{k} {v} mm" for k, v in (c.inputs["mri"] or {}).items() if v) or "none")]
+    for t in c.inputs["tests"]:
         lines.append(f"Lachman ({t['knee']} knee, {t['device']}, {t['flexion_deg']}°): " +
                      ", ".join(f"{q['force_n']:g} N → {q['anterior_translation_mm']:g} mm" for q in t["points"]))
-    lines.append(f"Calibration: fit RMS {c['calibration']['rms_mm']:.2f} mm; {c['calibration']['starts']} starts.")
-    lines.append(f"Recommended: {c['recommended']}. Intact knee: {c['reference']['att_134_mm']:.1f} mm at 134 N.")
-    lines += [f"#{t['rank']} {t['id']}: {t['why']}" for t in c["top"]]
-    pv = c["provenance"]
-    lines.append(f"Provenance: acldss {pv['acldss_version']}, inputs {pv['inputs_hash']}, calibrated model "
-                 f"{pv['calibrated_model_hash']}, plan {pv['plan_hash']}, {pv['date']}.")
-    lines.append("Limits: " + c["limits"])
+    lines.append(f"Calibration: fit RMS {c.calibration.rms_mm:.2f} mm; {c.calibration.starts} starts.")
+    lines.append(f"Recommended: {c.recommended}. Intact knee: {c.reference.att_134_mm:.1f} mm at 134 N.")
+    lines += [f"#{t.rank} {t.id}: {t.why}" for t in c.top]
+    pv = c.provenance
+    lines.append(f"Provenance: acldss {pv.acldss_version}, inputs {pv.inputs_hash}, calibrated model "
+                 f"{pv.calibrated_model_hash}, plan {pv.plan_hash}, {pv.date}.")
+    lines.append("Limits: " + c.limits)
     return lines
 
 
-def write_pdf(content: dict, path: str | Path) -> Path:
+def write_pdf(content: ReportContent, path: str | Path) -> Path:
     path = Path(path)
     temporary = path.with_suffix(".pdf.tmp")
-    with PdfPages(temporary, metadata={"Title": f"acldss report {content['code']}", "CreationDate": None}) as pdf:
-        _text_page(pdf, f"ACL reconstruction plan — patient {content['code']}", _summary_lines(content))
+    with PdfPages(temporary, metadata={"Title": f"acldss report {content.code}", "CreationDate": None}) as pdf:
+        _text_page(pdf, f"ACL reconstruction plan — patient {content.code}", _summary_lines(content))
         for _, fig in _figures(content):
             pdf.savefig(fig)
             plt.close(fig)
@@ -168,9 +167,9 @@ def write_pdf(content: dict, path: str | Path) -> Path:
     return path
 
 
-def write_html(content: dict, path: str | Path) -> Path:
-    parts = [f"<!doctype html><meta charset='utf-8'><title>acldss report {html.escape(content['code'])}</title>",
-             f"<h1>ACL reconstruction plan — patient {html.escape(content['code'])}</h1>"]
+def write_html(content: ReportContent, path: str | Path) -> Path:
+    parts = [f"<!doctype html><meta charset='utf-8'><title>acldss report {html.escape(content.code)}</title>",
+             f"<h1>ACL reconstruction plan — patient {html.escape(content.code)}</h1>"]
     parts += [f"<p>{html.escape(line)}</p>" for line in _summary_lines(content)]
     for title, fig in _figures(content):
         buffer = io.StringIO()
@@ -182,3 +181,10 @@ def write_html(content: dict, path: str | Path) -> Path:
     path = Path(path)
     path.write_text("\n".join(parts))
     return path
+
+
+def render(content: ReportContent, fmt: str) -> bytes:
+    """The report as the bytes of a file of ``fmt`` (a key of MEDIA_TYPES)."""
+    writer = {"pdf": write_pdf, "html": write_html}[fmt]
+    with tempfile.TemporaryDirectory() as folder:
+        return writer(content, Path(folder) / f"report.{fmt}").read_bytes()

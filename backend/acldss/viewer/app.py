@@ -10,7 +10,9 @@ import numpy as np
 import viser
 
 from ..knee.geometry import bone_meshes, plateau_mesh
-from .scene import SCALE_MAX, SCALE_STOPS, SLACK_RGB, PlanScene, rank_rgb, strain_at
+from ..planning.result import PlanResult
+from ..protocols.lachman import MAX_MANUAL_FORCE_N
+from .scene import SCALE_MAX, SCALE_STOPS, SLACK_RGB, PlanScene, rank_rgb
 
 FLEXION_RANGE_DEG = (0.0, 80.0)
 BONE_RGB, CARTILAGE_RGB = (230, 220, 200), (120, 170, 230)
@@ -19,10 +21,10 @@ BONE_RGB, CARTILAGE_RGB = (230, 220, 200), (120, 170, 230)
 class PlanViewer:
     """One viser server showing one plan.  Bind it to 127.0.0.1: viser has no login."""
 
-    def __init__(self, plan: dict, host: str = "127.0.0.1", port: int = 8080):
+    def __init__(self, plan: PlanResult, host: str = "127.0.0.1", port: int = 8080):
         self.scene = PlanScene(plan)
         self.server = viser.ViserServer(host=host, port=port, label="acldss plan viewer")
-        self.candidate_id = self.scene.candidates[0]["id"]  # rank 1
+        self.candidate_id = self.scene.candidates[0].id  # rank 1
         self.flexion_deg = 30.0
         self.lock = threading.Lock()
         self.playing = False
@@ -56,12 +58,12 @@ class PlanViewer:
                 api.add_label(f"{frame}/{candidate_id}/label", f"#{rank}", position=(0.0, 0.003, 0.0))
         self.lines: dict[str, viser.LineSegmentsHandle] = {}
         gui = self.server.gui
-        ids = [c["id"] for c in self.scene.candidates]
+        ids = [c.id for c in self.scene.candidates]
         self.dropdown = gui.add_dropdown("Candidate", ids, initial_value=self.candidate_id)
         self.slider = gui.add_slider("Flexion (deg)", *FLEXION_RANGE_DEG, step=1.0, initial_value=self.flexion_deg)
         self.play = gui.add_button("Play flexion-extension")
         self.intact = gui.add_checkbox("Show the intact knee", initial_value=False)
-        self.force = gui.add_slider("Lachman force (N)", 0.0, 134.0, step=1.0, initial_value=0.0)
+        self.force = gui.add_slider("Lachman force (N)", 0.0, MAX_MANUAL_FORCE_N, step=1.0, initial_value=0.0)
         self.lachman_text = gui.add_markdown("")
         self.numbers = gui.add_markdown("")
         self.legend = gui.add_markdown(_legend())
@@ -103,25 +105,21 @@ class PlanViewer:
 
     def _panel(self) -> None:
         c = self.scene.by_id[self.candidate_id]
-        lach, gait = c["lachman"], c["activities"]["gait"]
+        lach, gait = c.lachman, c.activities["gait"]
         self.numbers.content = (
-            f"**{c['id']}** — rank {c['rank']} of {len(self.scene.candidates)}"
-            f"{' (Pareto)' if c['pareto'] else ''}\n\n"
-            f"strain error {c['ranking_error']:.2f} · Lachman 134 N {lach['att_134_mm']:.1f} mm "
-            f"({lach['difference_from_intact_mm']:+.1f} vs intact, IKDC {lach['ikdc_grade']}) · gait peak graft strain "
-            f"{gait['peak_graft_strain'] * 100:.1f} %, slack {gait['slack_fraction'] * 100:.0f} %\n\n{c['why']}")
-        reference = self.scene.plan["reference"]["curves"]
+            f"**{c.id}** — rank {c.rank} of {len(self.scene.candidates)}{' (Pareto)' if c.pareto else ''}\n\n"
+            f"strain error {c.ranking_error:.2f} · Lachman 134 N {lach.att_134_mm:.1f} mm "
+            f"({lach.difference_from_intact_mm:+.1f} vs intact, IKDC {lach.ikdc_grade}) · gait peak graft strain "
+            f"{gait.peak_graft_strain * 100:.1f} %, slack {gait.slack_fraction * 100:.0f} %\n\n{c.why}")
         angles = np.arange(0.0, 81.0, 2.0)
-        self.plot.data = (angles, np.array([strain_at(c["curves"], "graft_AM", a) for a in angles]),
-                          np.array([strain_at(reference, "aACL", a) for a in angles]))
+        self.plot.data = (angles, c.curves.strain_at("graft_AM", angles),
+                          self.scene.plan.reference.curves.strain_at("aACL", angles))
 
     def _lachman(self) -> None:
         force = float(self.force.value)
-        c = self.scene.by_id[self.candidate_id]
-        curves = (self.scene.plan["reference"] if self.intact.value else c)["curves"]["lachman"]
-        translation = float(np.interp(force, curves["force_n"], curves["anterior_translation_mm"]))
-        self.lachman_text.content = (f"Lachman at {curves['flexion_deg']:g}°: {force:.0f} N gives "
-                                     f"**{translation:.1f} mm** anterior translation")
+        curves = self.scene.curves(None if self.intact.value else self.candidate_id).lachman
+        self.lachman_text.content = (f"Lachman at {curves.flexion_deg:g}°: {force:.0f} N gives "
+                                     f"**{curves.at(force):.1f} mm** anterior translation")
 
     def _play(self) -> None:
         if self.playing:

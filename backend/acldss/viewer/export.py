@@ -8,12 +8,13 @@ from pathlib import Path
 
 import viser
 
+from ..planning.result import PlanResult
 from .app import PlanViewer
 
 CLIENT_PAGE = Path(viser.__file__).parent / "client" / "build" / "index.html"
 
 
-def export_html(plan: dict, out: str | Path) -> Path:
+def export_html(plan: PlanResult, out: str | Path) -> Path:
     viewer = PlanViewer(plan, port=0)
     try:
         recording = viewer.server.get_scene_serializer().serialize()

@@ -10,8 +10,8 @@ import numpy as np
 from ..knee.kinematics import COORDINATES, tibia_pose
 from ..knee.model import KneeModel, compile_model
 from ..knee.schema import loads_spec
-from ..planning.candidates import Candidate
 from ..planning.graft import graft_bundles
+from ..planning.result import CandidateResult, Curves, PlanResult
 from ..protocols.readout import CLINICAL_NAMES, MIRRORED
 
 MM = 1e-3
@@ -37,43 +37,33 @@ def rank_rgb(rank: int, count: int) -> tuple[int, int, int]:
     return (int(30 + 210 * t), int(120 + 20 * t), int(230 - 200 * t))
 
 
-def _q(curves: dict, flexion_deg: float, side: str) -> np.ndarray:
+def _q(curves: Curves, flexion_deg: float, side: str) -> np.ndarray:
     """The engine's coordinates at a flexion angle, interpolated in the stored sweep."""
-    angles = np.asarray(curves["flexion_deg"])
-    order = np.argsort(angles)
     q = np.empty(6)
     for i, name in enumerate(COORDINATES):
-        value = np.interp(flexion_deg, angles[order], np.asarray(curves["coordinates"][CLINICAL_NAMES[name]])[order])
+        value = float(curves.along(curves.coordinates[CLINICAL_NAMES[name]], flexion_deg))
         if side == "left" and name in MIRRORED:
             value = -value
         q[i] = value * MM if i < 3 else np.radians(value)
     return q
 
 
-def strain_at(curves: dict, name: str, flexion_deg: float) -> float:
-    angles = np.asarray(curves["flexion_deg"])
-    order = np.argsort(angles)
-    return float(np.interp(flexion_deg, angles[order], np.asarray(curves["strain"][name])[order]))
-
-
-
-
 class PlanScene:
     """A plan result with the geometry it needs, from the knees the plan carries."""
 
-    def __init__(self, plan: dict):
+    def __init__(self, plan: PlanResult):
         self.plan = plan
-        self.candidates = plan["candidates"]
-        self.by_id = {c["id"]: c for c in self.candidates}
+        self.candidates = plan.candidates
+        self.by_id = {c.id: c for c in self.candidates}
         self._graft_paths: dict[str, dict] = {}
 
     @cached_property
     def intact(self) -> KneeModel:
-        return compile_model(loads_spec(self.plan["knees"]["intact"]))
+        return compile_model(loads_spec(self.plan.knees["intact"]))
 
     @cached_property
     def injured(self) -> KneeModel:
-        return compile_model(loads_spec(self.plan["knees"]["injured"]))
+        return compile_model(loads_spec(self.plan.knees["injured"]))
 
     def _paths(self, knee_bundles) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Per bundle: femoral points (fixed) and tibial-frame points, in order along the path."""
@@ -91,37 +81,41 @@ class PlanScene:
     def graft_paths(self, candidate_id: str):
         if candidate_id not in self._graft_paths:
             entry = self.by_id[candidate_id]
-            kept = [b for b in self.intact.spec.ligaments if b.name in entry.get("kept_native", [])]
+            kept = [b for b in self.intact.spec.ligaments if b.name in entry.kept_native]
             self._graft_paths[candidate_id] = {**self._paths(self.injured.spec.ligaments), **self._paths(kept),
-                                               **self._paths(graft_bundles(self.intact, Candidate.from_entry(entry)))}
+                                               **self._paths(graft_bundles(self.intact, entry.candidate()))}
         return self._graft_paths[candidate_id]
 
     def segments(self, candidate_id: str | None, flexion_deg: float) -> dict[str, tuple[np.ndarray, tuple]]:
         """Per bundle: its polyline as segment pairs (S,2,3) in the femur frame, and its colour.
         ``candidate_id`` None: the intact reference."""
         if candidate_id is None:
-            curves, paths, side = self.plan["reference"]["curves"], self.native_paths, self.intact.spec.side
+            curves, paths, side = self.plan.reference.curves, self.native_paths, self.intact.spec.side
         else:
-            curves, paths = self.by_id[candidate_id]["curves"], self.graft_paths(candidate_id)
+            curves, paths = self.curves(candidate_id), self.graft_paths(candidate_id)
             side = self.injured.spec.side
         pose = tibia_pose(_q(curves, flexion_deg, side))
         out = {}
         for name, (femur, tibia) in paths.items():
             points = np.vstack([femur, pose.to_femur(tibia)[0]])
             pairs = np.stack([points[:-1], points[1:]], axis=1)
-            out[name] = (pairs, strain_rgb(strain_at(curves, name, flexion_deg)))
+            out[name] = (pairs, strain_rgb(float(curves.strain_at(name, flexion_deg))))
         return out
+
+    def curves(self, candidate_id: str | None) -> Curves:
+        """A candidate's curves; ``None``: the intact reference's."""
+        return self.plan.reference.curves if candidate_id is None else self.by_id[candidate_id].curves
 
     def tibia_pose(self, candidate_id: str | None, flexion_deg: float) -> tuple[np.ndarray, np.ndarray]:
         """Position and quaternion (w, x, y, z) of the tibia frame."""
-        curves = self.plan["reference"]["curves"] if candidate_id is None else self.by_id[candidate_id]["curves"]
+        curves = self.curves(candidate_id)
         side = (self.intact if candidate_id is None else self.injured).spec.side
         pose = tibia_pose(_q(curves, flexion_deg, side))
         return pose.p[0], _quaternion(pose.R[0])
 
     def femoral_sites(self) -> list[tuple[str, int, np.ndarray]]:
         """As ``tibial_sites``, on the femur, where the plan varies the femoral tunnel."""
-        if len(self.plan["options"]["femoral_offsets_mm"]) < 2:
+        if len(self.plan.options.femoral_offsets_mm) < 2:
             return []
         return self._sites("femoral_offset_mm", lambda b: b.femur_mm)
 
@@ -130,12 +124,12 @@ class PlanScene:
 
     def _sites(self, key: str, point) -> list[tuple[str, int, np.ndarray]]:
         """(candidate id, rank, tunnel site in its bone's frame) of each distinct site's best candidate."""
-        best: dict[tuple, dict] = {}
+        best: dict[tuple, CandidateResult] = {}
         for c in self.candidates:
-            site = tuple(c[key])
-            if site not in best or c["rank"] < best[site]["rank"]:
+            site = tuple(getattr(c, key))
+            if site not in best or c.rank < best[site].rank:
                 best[site] = c
-        return [(c["id"], c["rank"], np.array(point(graft_bundles(self.intact, Candidate.from_entry(c))[0])) * MM)
+        return [(c.id, c.rank, np.array(point(graft_bundles(self.intact, c.candidate())[0])) * MM)
                 for c in best.values()]
 
 

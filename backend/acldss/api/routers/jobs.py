@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends, HTTPException, Query, status
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Query, status
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from ...db.models import Job, JobKind, JobStatus, Result, Role, User
+from ...db.models import Job, JobKind, JobStatus, Role, User
 from ...jobs import state
-from ..deps import current_user, db, paging
+from ..deps import CurrentUser, PageDep, SessionDep
+from ..results import JobResult, stored_result
 from ..schemas import JobOut, Page
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
@@ -35,9 +38,8 @@ def _owned(session: Session, user: User, job_id: str) -> Job:
 
 
 @router.get("", response_model=Page[JobOut])
-async def list_jobs(wanted: JobStatus | None = Query(default=None, alias="status"),
-                    page: tuple[int, int] = Depends(paging), user: User = Depends(current_user),
-                    session: Session = Depends(db)):
+async def list_jobs(page: PageDep, user: CurrentUser, session: SessionDep,
+                    wanted: Annotated[JobStatus | None, Query(alias="status")] = None):
     offset, limit = page
     query = select(Job)
     if user.role != Role.ADMIN:
@@ -50,21 +52,22 @@ async def list_jobs(wanted: JobStatus | None = Query(default=None, alias="status
 
 
 @router.get("/{job_id}", response_model=JobOut)
-async def read_job(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+async def read_job(job_id: str, user: CurrentUser, session: SessionDep):
     return job_out(session, _owned(session, user, job_id))
 
 
 @router.post("/{job_id}/cancel", response_model=JobOut)
-async def cancel_job(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+async def cancel_job(job_id: str, user: CurrentUser, session: SessionDep):
     job = _owned(session, user, job_id)
     state.request_cancel(session, job)
     session.flush()
     return job_out(session, job)
 
 
-@router.get("/{job_id}/result")
-async def read_result(job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+@router.get("/{job_id}/result", response_model=JobResult,
+            description="The job's result, in the shape of its kind: calibration, plan, Lachman or report.")
+async def read_result(job_id: str, user: CurrentUser, session: SessionDep):
     job = _owned(session, user, job_id)
     if job.status != JobStatus.SUCCEEDED:
         raise HTTPException(status.HTTP_409_CONFLICT, f"the job is {job.status}")
-    return session.scalar(select(Result.data).where(Result.job_id == job_id))
+    return stored_result(session, job_id)

@@ -4,17 +4,20 @@ from __future__ import annotations
 
 from functools import lru_cache
 
-from fastapi import APIRouter, Depends, HTTPException, Response
+from fastapi import APIRouter, HTTPException, Response
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from ...db.models import KneeModelRow, Patient, Role, User
 from ...knee.model import load_model
 from ...knee.schema import DEFAULT_MODEL
-from ..deps import audit, current_user, db
+from ..deps import CurrentUser, SessionDep, audit
+from ..schemas import ModelOut, Page
 
 router = APIRouter(prefix="/api/v1/models", tags=["models"])
 TOML = "application/toml"
+FILE_RESPONSE = {200: {"description": "the model file (TOML, the format of models/knee/generic.toml)",
+                       "content": {TOML: {"schema": {"type": "string"}}}}}
 
 
 @lru_cache(maxsize=4)
@@ -34,18 +37,18 @@ def _visible(session: Session, user: User):
     return query
 
 
-@router.get("")
-async def list_models(user: User = Depends(current_user), session: Session = Depends(db)):
+@router.get("", response_model=Page[ModelOut])
+async def list_models(user: CurrentUser, session: SessionDep):
     generic = generic_hash()
-    items = [{"content_hash": generic, "kind": "generic", "patient_id": None, "url": f"/api/v1/models/{generic}"}]
+    items = [ModelOut(content_hash=generic, kind="generic", patient_id=None, url=f"/api/v1/models/{generic}")]
     for row in session.scalars(_visible(session, user).order_by(KneeModelRow.id)).all():
-        items.append({"content_hash": row.content_hash, "kind": row.kind, "patient_id": row.patient_id,
-                      "job_id": row.job_id, "created_at": row.created_at, "url": f"/api/v1/models/{row.content_hash}"})
-    return {"items": items, "total": len(items), "offset": 0, "limit": len(items)}
+        items.append(ModelOut(content_hash=row.content_hash, kind=row.kind, patient_id=row.patient_id,
+                              job_id=row.job_id, created_at=row.created_at, url=f"/api/v1/models/{row.content_hash}"))
+    return Page[ModelOut](items=items, total=len(items), offset=0, limit=len(items))
 
 
-@router.get("/{content_hash}")
-async def download_model(content_hash: str, user: User = Depends(current_user), session: Session = Depends(db)):
+@router.get("/{content_hash}", response_class=Response, responses=FILE_RESPONSE)
+async def download_model(content_hash: str, user: CurrentUser, session: SessionDep):
     if content_hash == generic_hash():
         return Response(DEFAULT_MODEL.read_text(), media_type=TOML)
     row = session.scalar(_visible(session, user).where(KneeModelRow.content_hash == content_hash).limit(1))

@@ -2,19 +2,24 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends, Header, HTTPException, Response, status
+from fastapi import APIRouter, HTTPException, Response, status
+from fastapi.responses import JSONResponse
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from ...calibration import CalibrationSummary
 from ...calibration.inputs import LachmanTest, MriLengths, PatientIn
-from ...db.models import Job, JobKind, JobStatus, KneeModelRow, LachmanTestRow, MriRow, Patient, Result, Role, User
+from ...db.models import Job, JobKind, JobStatus, KneeModelRow, LachmanTestRow, MriRow, Patient, Role, User
 from ...jobs import state
 from ...jobs.queue import enqueue
 from ...knee.schema import DEFAULT_MODEL
-from ..deps import audit, current_user, db, owned_patient, paging
+from ...planning.result import PlanResult
+from ..deps import CurrentUser, IdempotencyKey, PageDep, SessionDep, audit, owned_patient
+from ..results import stored_result
 from ..schemas import (
     CalibrationRequest,
     JobCreated,
+    JobListItem,
     LachmanRequest,
     LachmanTestOut,
     Page,
@@ -42,7 +47,7 @@ def _code_free(session: Session, user: User, code: str, except_id: int | None = 
 
 
 @router.post("", response_model=PatientOut, status_code=201)
-async def create_patient(body: PatientIn, user: User = Depends(current_user), session: Session = Depends(db)):
+async def create_patient(body: PatientIn, user: CurrentUser, session: SessionDep):
     _code_free(session, user, body.code)
     patient = Patient(owner_id=user.id, **_fields(body))
     session.add(patient)
@@ -52,8 +57,7 @@ async def create_patient(body: PatientIn, user: User = Depends(current_user), se
 
 
 @router.get("", response_model=Page[PatientOut])
-async def list_patients(code: str | None = None, page: tuple[int, int] = Depends(paging),
-                        user: User = Depends(current_user), session: Session = Depends(db)):
+async def list_patients(page: PageDep, user: CurrentUser, session: SessionDep, code: str | None = None):
     offset, limit = page
     query = select(Patient)
     if user.role != Role.ADMIN:
@@ -68,15 +72,15 @@ async def list_patients(code: str | None = None, page: tuple[int, int] = Depends
 
 
 @router.get("/{patient_id}", response_model=PatientOut)
-async def read_patient(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+async def read_patient(patient_id: int, user: CurrentUser, session: SessionDep):
     patient = owned_patient(session, user, patient_id)
     audit(session, user, "read", "patient", patient_id, patient_id)
     return _out(patient)
 
 
 @router.put("/{patient_id}", response_model=PatientOut)
-async def update_patient(patient_id: int, body: PatientIn, user: User = Depends(current_user),
-                         session: Session = Depends(db)):
+async def update_patient(patient_id: int, body: PatientIn, user: CurrentUser,
+                         session: SessionDep):
     patient = owned_patient(session, user, patient_id)
     _code_free(session, user, body.code, except_id=patient_id)
     for key, value in _fields(body).items():
@@ -87,7 +91,7 @@ async def update_patient(patient_id: int, body: PatientIn, user: User = Depends(
 
 
 @router.delete("/{patient_id}", status_code=204)
-async def delete_patient(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+async def delete_patient(patient_id: int, user: CurrentUser, session: SessionDep):
     patient = owned_patient(session, user, patient_id)
     audit(session, user, "delete", "patient", patient_id, patient_id)
     session.delete(patient)
@@ -95,8 +99,8 @@ async def delete_patient(patient_id: int, user: User = Depends(current_user), se
 
 
 @router.post("/{patient_id}/lachman-tests", response_model=LachmanTestOut, status_code=201)
-async def add_lachman_test(patient_id: int, body: LachmanTest, user: User = Depends(current_user),
-                           session: Session = Depends(db)):
+async def add_lachman_test(patient_id: int, body: LachmanTest, user: CurrentUser,
+                           session: SessionDep):
     owned_patient(session, user, patient_id)
     row = LachmanTestRow(patient_id=patient_id, device=body.device, flexion_deg=body.flexion_deg, knee=body.knee,
                          date=body.date, points=[p.model_dump() for p in body.points])
@@ -111,8 +115,7 @@ def _test(row: LachmanTestRow) -> LachmanTest:
 
 
 @router.get("/{patient_id}/lachman-tests", response_model=Page[LachmanTestOut])
-async def list_lachman_tests(patient_id: int, page: tuple[int, int] = Depends(paging), user: User = Depends(current_user),
-                             session: Session = Depends(db)):
+async def list_lachman_tests(patient_id: int, page: PageDep, user: CurrentUser, session: SessionDep):
     owned_patient(session, user, patient_id)
     offset, limit = page
     query = select(LachmanTestRow).where(LachmanTestRow.patient_id == patient_id)
@@ -124,7 +127,7 @@ async def list_lachman_tests(patient_id: int, page: tuple[int, int] = Depends(pa
 
 
 @router.put("/{patient_id}/mri", response_model=MriLengths)
-async def set_mri(patient_id: int, body: MriLengths, user: User = Depends(current_user), session: Session = Depends(db)):
+async def set_mri(patient_id: int, body: MriLengths, user: CurrentUser, session: SessionDep):
     owned_patient(session, user, patient_id)
     row = session.get(MriRow, patient_id) or MriRow(patient_id=patient_id)
     for key, value in body.model_dump().items():
@@ -135,7 +138,7 @@ async def set_mri(patient_id: int, body: MriLengths, user: User = Depends(curren
 
 
 @router.get("/{patient_id}/mri", response_model=MriLengths)
-async def read_mri(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+async def read_mri(patient_id: int, user: CurrentUser, session: SessionDep):
     owned_patient(session, user, patient_id)
     row = session.get(MriRow, patient_id)
     audit(session, user, "read", "mri", patient_id, patient_id)
@@ -167,9 +170,8 @@ def _unprocessable(field: str, message: str) -> HTTPException:
 
 
 @router.post("/{patient_id}/calibrations", response_model=JobCreated, status_code=202)
-async def start_calibration(patient_id: int, response: Response, body: CalibrationRequest | None = None,
-                            idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
-                            session: Session = Depends(db)):
+async def start_calibration(patient_id: int, response: Response, user: CurrentUser, session: SessionDep,
+                            body: CalibrationRequest | None = None, idempotency_key: IdempotencyKey = None):
     patient = owned_patient(session, user, patient_id)
     body = body or CalibrationRequest()
     injured = _latest(session, patient_id, "injured")
@@ -194,37 +196,38 @@ def _jobs_of(session, patient_id, kind) -> list[Job]:
                            .order_by(Job.created_at.desc())).all()
 
 
-def _result(session, patient_id, kind, job_id) -> dict:
+def _result(session, patient_id, kind, job_id) -> JSONResponse:
     job = session.get(Job, job_id)
     if job is None or job.patient_id != patient_id or job.kind != kind:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no {kind} {job_id} for patient {patient_id}")
     if job.status != JobStatus.SUCCEEDED:
         raise HTTPException(status.HTTP_409_CONFLICT, f"the {kind} is {job.status}; see /api/v1/jobs/{job_id}")
-    return session.scalar(select(Result.data).where(Result.job_id == job_id))
+    return stored_result(session, job_id)
 
 
 def latest_finished(session, patient_id, kind) -> Job | None:
     return next((j for j in _jobs_of(session, patient_id, kind) if j.status == JobStatus.SUCCEEDED), None)
 
 
-def _job_list(session, user, patient_id, kind) -> dict:
+def _job_list(session, user, patient_id, kind) -> Page[JobListItem]:
     """A patient's jobs of one kind, newest first, in the shape of every list."""
     owned_patient(session, user, patient_id)
     audit(session, user, "read", f"{kind}s", None, patient_id)
-    items = [{"job_id": j.id, "status": j.status, "created_at": j.created_at, "finished_at": j.finished_at,
-              "result_url": f"/api/v1/patients/{patient_id}/{kind}s/{j.id}" if j.status == JobStatus.SUCCEEDED else None}
+    items = [JobListItem(job_id=j.id, status=j.status, created_at=j.created_at, finished_at=j.finished_at,
+                         result_url=f"/api/v1/patients/{patient_id}/{kind}s/{j.id}"
+                         if j.status == JobStatus.SUCCEEDED else None)
              for j in _jobs_of(session, patient_id, kind)]
-    return {"items": items, "total": len(items), "offset": 0, "limit": len(items)}
+    return Page[JobListItem](items=items, total=len(items), offset=0, limit=len(items))
 
 
-@router.get("/{patient_id}/calibrations")
-async def list_calibrations(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+@router.get("/{patient_id}/calibrations", response_model=Page[JobListItem])
+async def list_calibrations(patient_id: int, user: CurrentUser, session: SessionDep):
     return _job_list(session, user, patient_id, JobKind.CALIBRATION)
 
 
-@router.get("/{patient_id}/calibrations/{job_id}")
-async def read_calibration(patient_id: int, job_id: str, user: User = Depends(current_user),
-                           session: Session = Depends(db)):
+@router.get("/{patient_id}/calibrations/{job_id}", response_model=CalibrationSummary)
+async def read_calibration(patient_id: int, job_id: str, user: CurrentUser,
+                           session: SessionDep):
     owned_patient(session, user, patient_id)
     audit(session, user, "read", "calibration", job_id, patient_id)
     return _result(session, patient_id, JobKind.CALIBRATION, job_id)
@@ -244,9 +247,8 @@ def _calibrated_models(session, patient_id, job_id) -> dict[str, KneeModelRow]:
 
 
 @router.post("/{patient_id}/plans", response_model=JobCreated, status_code=202)
-async def start_plan(patient_id: int, response: Response, body: PlanRequest | None = None,
-                     idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
-                     session: Session = Depends(db)):
+async def start_plan(patient_id: int, response: Response, user: CurrentUser, session: SessionDep,
+                     body: PlanRequest | None = None, idempotency_key: IdempotencyKey = None):
     owned_patient(session, user, patient_id)
     body = body or PlanRequest()
     models = _calibrated_models(session, patient_id, body.calibration_job_id)
@@ -255,22 +257,21 @@ async def start_plan(patient_id: int, response: Response, body: PlanRequest | No
     return _start(session, user, JobKind.PLAN, patient_id, inputs, idempotency_key, response)
 
 
-@router.get("/{patient_id}/plans")
-async def list_plans(patient_id: int, user: User = Depends(current_user), session: Session = Depends(db)):
+@router.get("/{patient_id}/plans", response_model=Page[JobListItem])
+async def list_plans(patient_id: int, user: CurrentUser, session: SessionDep):
     return _job_list(session, user, patient_id, JobKind.PLAN)
 
 
-@router.get("/{patient_id}/plans/{job_id}")
-async def read_plan(patient_id: int, job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+@router.get("/{patient_id}/plans/{job_id}", response_model=PlanResult)
+async def read_plan(patient_id: int, job_id: str, user: CurrentUser, session: SessionDep):
     owned_patient(session, user, patient_id)
     audit(session, user, "read", "plan", job_id, patient_id)
     return _result(session, patient_id, JobKind.PLAN, job_id)
 
 
 @router.post("/{patient_id}/simulations", response_model=JobCreated, status_code=202)
-async def start_lachman(patient_id: int, response: Response, body: LachmanRequest | None = None,
-                        idempotency_key: str | None = Header(default=None), user: User = Depends(current_user),
-                        session: Session = Depends(db)):
+async def start_lachman(patient_id: int, response: Response, user: CurrentUser, session: SessionDep,
+                        body: LachmanRequest | None = None, idempotency_key: IdempotencyKey = None):
     """A simulated Lachman test on the patient's calibrated knee (or its twin, or the generic knee)."""
     owned_patient(session, user, patient_id)
     body = body or LachmanRequest()

@@ -6,43 +6,47 @@ from __future__ import annotations
 import base64
 import csv
 import io
-import tempfile
 import uuid
 from datetime import date
-from pathlib import Path
 
-from fastapi import APIRouter, Depends, HTTPException, Response, status
+from fastapi import APIRouter, HTTPException, Response, status
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from ...calibration import CalibrationSummary
 from ...calibration.inputs import MriLengths, PatientIn
 from ...db.models import Job, JobKind, JobStatus, MriRow, Result, Role, User
 from ...jobs import state
 from ...jobs.queue import enqueue
-from ...reports.batch import SUMMARY_COLUMNS
+from ...planning.result import PlanResult
+from ...reports.batch import SUMMARY_COLUMNS, ReportJobResult, ReportRow
 from ...reports.content import report_content
-from ...reports.render import write_html, write_pdf
-from ..deps import audit, current_user, db, owned_patient
-from ..schemas import JobCreated, ReportBatchRequest
+from ...reports.render import MEDIA_TYPES, render
+from ..deps import CurrentUser, SessionDep, audit, owned_patient
+from ..results import stored_data
+from ..schemas import BatchOut, BatchRowOut, JobCreated, ReportBatchRequest
 from .patients import _latest, _test, latest_finished
 
 router = APIRouter(tags=["reports"])
-MEDIA = {"pdf": "application/pdf", "html": "text/html; charset=utf-8"}
+BINARY = {"schema": {"type": "string", "format": "binary"}}
+REPORT_FILE = {200: {"description": "the report as a PDF or an HTML page",
+                     "content": {media: BINARY for media in MEDIA_TYPES.values()}}}
 
 
 def _latest_result(session: Session, patient_id: int, kind: str) -> dict:
     job = latest_finished(session, patient_id, kind)
     if job is None:
         raise HTTPException(status.HTTP_409_CONFLICT, f"this patient has no finished {kind} yet")
-    return session.scalar(select(Result.data).where(Result.job_id == job.id))
+    return stored_data(session, job.id)
 
 
-@router.get("/api/v1/patients/{patient_id}/report.{fmt}")
-async def patient_report(patient_id: int, fmt: str, user: User = Depends(current_user), session: Session = Depends(db)):
-    if fmt not in MEDIA:
+@router.get("/api/v1/patients/{patient_id}/report.{fmt}", response_class=Response, responses=REPORT_FILE)
+async def patient_report(patient_id: int, fmt: str, user: CurrentUser, session: SessionDep):
+    if fmt not in MEDIA_TYPES:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "reports come as .pdf or .html")
     p = owned_patient(session, user, patient_id)
-    calibration, planned = _latest_result(session, patient_id, JobKind.CALIBRATION), _latest_result(session, patient_id, JobKind.PLAN)
+    calibration = CalibrationSummary.model_validate(_latest_result(session, patient_id, JobKind.CALIBRATION))
+    planned = PlanResult.model_validate(_latest_result(session, patient_id, JobKind.PLAN))
     patient = PatientIn(code=p.code, birth_year=p.birth_year, sex=p.sex, height_m=p.height_m, mass_kg=p.mass_kg,
                         injured_side=p.injured_side)
     tests = [t for t in (_latest(session, patient_id, "injured"), _latest(session, patient_id, "contralateral")) if t]
@@ -51,16 +55,13 @@ async def patient_report(patient_id: int, fmt: str, user: User = Depends(current
     content = report_content(p.code, patient, [_test(t) for t in tests], mri, calibration, planned,
                              date.today().isoformat())
     audit(session, user, "read", "report", fmt, patient_id)
-    with tempfile.TemporaryDirectory() as folder:
-        path = (write_pdf if fmt == "pdf" else write_html)(content, Path(folder) / f"report.{fmt}")
-        data = path.read_bytes()
-    return Response(data, media_type=MEDIA[fmt],
+    return Response(render(content, fmt), media_type=MEDIA_TYPES[fmt],
                     headers={"Content-Disposition": f'attachment; filename="acldss-{p.code}.{fmt}"'})
 
 
 @router.post("/api/v1/reports/batch", response_model=JobCreated, status_code=202)
-async def start_batch(body: ReportBatchRequest, response: Response, user: User = Depends(current_user),
-                      session: Session = Depends(db)):
+async def start_batch(body: ReportBatchRequest, response: Response, user: CurrentUser,
+                      session: SessionDep):
     batch_id = uuid.uuid4().hex
     today = date.today().isoformat()
     jobs = []
@@ -86,42 +87,43 @@ def _batch(session: Session, user: User, batch_id: str) -> list[Job]:
     return jobs
 
 
-@router.get("/api/v1/reports/batch/{batch_id}")
-async def read_batch(batch_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+@router.get("/api/v1/reports/batch/{batch_id}", response_model=BatchOut)
+async def read_batch(batch_id: str, user: CurrentUser, session: SessionDep) -> BatchOut:
     jobs = _batch(session, user, batch_id)
-    results = {r.job_id: r.data for r in session.scalars(select(Result).where(Result.job_id.in_([j.id for j in jobs])))}
+    results = {r.job_id: ReportJobResult.model_validate(r.data)
+               for r in session.scalars(select(Result).where(Result.job_id.in_([j.id for j in jobs])))}
     rows = []
     for job in jobs:
-        code = str(job.inputs["record"].get("code", "?"))
-        row = results[job.id]["summary"] if job.id in results else {"code": code, "status": job.status,
-                                                                    "error": job.error or ""}
-        row["job_id"] = job.id
-        if job.id in results and results[job.id]["files"]:
-            row["pdf_url"] = f"/api/v1/reports/batch/{batch_id}/{job.id}.pdf"
-        rows.append(row)
-    done = sum(j.status in (JobStatus.SUCCEEDED, JobStatus.FAILED, JobStatus.CANCELLED) for j in jobs)
-    return {"batch_id": batch_id, "patients": len(jobs), "finished": done, "done": done == len(jobs), "rows": rows,
-            "summary_csv_url": f"/api/v1/reports/batch/{batch_id}/summary.csv"}
+        done = results.get(job.id)
+        row = done.summary if done else ReportRow(code=str(job.inputs["record"].get("code", "?")), status=job.status,
+                                                  error=job.error or "")
+        pdf_url = f"/api/v1/reports/batch/{batch_id}/{job.id}.pdf" if done and done.files else None
+        rows.append(BatchRowOut(**dict(row), job_id=job.id, pdf_url=pdf_url))
+    finished = sum(j.status in (JobStatus.SUCCEEDED, JobStatus.FAILED, JobStatus.CANCELLED) for j in jobs)
+    return BatchOut(batch_id=batch_id, patients=len(jobs), finished=finished, done=finished == len(jobs), rows=rows,
+                    summary_csv_url=f"/api/v1/reports/batch/{batch_id}/summary.csv")
 
 
-@router.get("/api/v1/reports/batch/{batch_id}/summary.csv")
-async def batch_summary(batch_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+@router.get("/api/v1/reports/batch/{batch_id}/summary.csv", response_class=Response,
+            responses={200: {"description": "summary.csv: a row per patient",
+                             "content": {"text/csv": {"schema": {"type": "string"}}}}})
+async def batch_summary(batch_id: str, user: CurrentUser, session: SessionDep):
     listing = await read_batch(batch_id, user, session)
     out = io.StringIO()
     writer = csv.DictWriter(out, SUMMARY_COLUMNS, extrasaction="ignore")
     writer.writeheader()
-    for row in listing["rows"]:
-        writer.writerow({k: row.get(k, "") for k in SUMMARY_COLUMNS})
+    for row in listing.rows:
+        writer.writerow({k: "" if v is None else v for k, v in row.model_dump(include=set(SUMMARY_COLUMNS)).items()})
     return Response(out.getvalue(), media_type="text/csv")
 
 
-@router.get("/api/v1/reports/batch/{batch_id}/{job_id}.{fmt}")
-async def batch_file(batch_id: str, job_id: str, fmt: str, user: User = Depends(current_user),
-                     session: Session = Depends(db)):
-    if fmt not in MEDIA or job_id not in {j.id for j in _batch(session, user, batch_id)}:
+@router.get("/api/v1/reports/batch/{batch_id}/{job_id}.{fmt}", response_class=Response, responses=REPORT_FILE)
+async def batch_file(batch_id: str, job_id: str, fmt: str, user: CurrentUser,
+                     session: SessionDep):
+    if fmt not in MEDIA_TYPES or job_id not in {j.id for j in _batch(session, user, batch_id)}:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "no such report")
     data = session.scalar(select(Result.data).where(Result.job_id == job_id))
     if not data or fmt not in data["files"]:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "this patient's report was not made; see the summary")
     audit(session, user, "read", "batch_report", job_id)
-    return Response(base64.b64decode(data["files"][fmt]), media_type=MEDIA[fmt])
+    return Response(base64.b64decode(data["files"][fmt]), media_type=MEDIA_TYPES[fmt])

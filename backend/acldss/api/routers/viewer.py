@@ -5,30 +5,29 @@ token that opens that one plan (made by a logged-in user who may see the patient
 from __future__ import annotations
 
 import asyncio
-import threading
-from collections import OrderedDict
 from datetime import timedelta
 
 import httpx
 import websockets
-from fastapi import APIRouter, Depends, HTTPException, Response, WebSocket, WebSocketDisconnect, status
+from fastapi import APIRouter, HTTPException, Response, WebSocket, WebSocketDisconnect, status
 from sqlalchemy import select
-from sqlalchemy.orm import Session
 
-from ...db.models import Job, JobKind, JobStatus, Result, Token, TokenKind, User, as_utc, now
+from ...db.models import Job, JobKind, JobStatus, Token, TokenKind, as_utc, now
 from ...db.session import new_session
-from ..deps import audit, current_user, db, owned_patient
+from ...planning.result import PlanResult
+from ...viewer.registry import ViewerRegistry
+from ..deps import CurrentUser, SessionDep, audit, owned_patient
+from ..results import stored_data
+from ..schemas import ViewerLink
 from ..security import new_token, token_hash
 
 router = APIRouter(tags=["viewer"])
 TOKEN_MINUTES = 30
-MAX_VIEWERS = 6  # per API process; the least recently opened one stops first
-_viewers: OrderedDict[str, object] = OrderedDict()
-_lock = threading.Lock()
+VIEWERS = ViewerRegistry(limit=6)  # per API process: viser servers are a few tens of MB each
 
 
-@router.post("/api/v1/patients/{patient_id}/plans/{job_id}/viewer", status_code=201)
-async def open_viewer(patient_id: int, job_id: str, user: User = Depends(current_user), session: Session = Depends(db)):
+@router.post("/api/v1/patients/{patient_id}/plans/{job_id}/viewer", response_model=ViewerLink, status_code=201)
+async def open_viewer(patient_id: int, job_id: str, user: CurrentUser, session: SessionDep):
     """A URL to the plan's 3D viewer, valid for 30 minutes and for this plan only."""
     owned_patient(session, user, patient_id)
     job = session.get(Job, job_id)
@@ -38,7 +37,7 @@ async def open_viewer(patient_id: int, job_id: str, user: User = Depends(current
     session.add(Token(user_id=user.id, token_hash=digest, kind=TokenKind.VIEWER, name=job_id,
                       expires_at=now() + timedelta(minutes=TOKEN_MINUTES)))
     audit(session, user, "read", "plan_viewer", job_id, patient_id)
-    return {"url": f"/viewer/{token}/", "expires_in_s": TOKEN_MINUTES * 60}
+    return ViewerLink(url=f"/viewer/{token}/", expires_in_s=TOKEN_MINUTES * 60)
 
 
 def _plan_for(token: str) -> str:
@@ -51,18 +50,11 @@ def _plan_for(token: str) -> str:
 
 
 def _viewer_port(job_id: str) -> int:
-    from ...viewer.app import PlanViewer
+    def load_plan() -> PlanResult:
+        with new_session() as session:
+            return PlanResult.model_validate(stored_data(session, job_id))
 
-    with _lock:
-        viewer = _viewers.get(job_id)
-        if viewer is None:
-            with new_session() as session:
-                plan = session.scalar(select(Result.data).where(Result.job_id == job_id))
-            viewer = _viewers[job_id] = PlanViewer(plan, host="127.0.0.1", port=0)
-            while len(_viewers) > MAX_VIEWERS:
-                _viewers.popitem(last=False)[1].stop()
-        _viewers.move_to_end(job_id)
-        return viewer.port
+    return VIEWERS.port(job_id, load_plan)
 
 
 @router.get("/viewer/{token}/{path:path}", include_in_schema=False)

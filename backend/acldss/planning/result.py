@@ -1,0 +1,136 @@
+"""A plan's result, typed: what the planner writes and the CLI, API, viewer, reports and
+batch read.  Stored plans are JSON; ``PlanResult.model_validate`` reads them back."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import BaseModel, model_validator
+
+from .candidates import Candidate, Kind, Offset2, Offset3, PlanOptions, Pretension, RestingLength
+
+
+class LachmanCurve(BaseModel):
+    flexion_deg: float
+    force_n: list[float]
+    anterior_translation_mm: list[float]
+
+    def at(self, force_n: float) -> float:
+        """The translation at any force up to the test's top level (linear between levels)."""
+        return float(np.interp(force_n, self.force_n, self.anterior_translation_mm))
+
+
+class Curves(BaseModel):
+    """A knee's passive flexion sweep (a value per angle, per bundle or coordinate) and its
+    Lachman test: what a candidate is judged by and the poses the viewer shows."""
+
+    flexion_deg: list[float]
+    strain: dict[str, list[float]]
+    force_n: dict[str, list[float]]
+    coordinates: dict[str, list[float]]
+    lachman: LachmanCurve
+
+    def along(self, values: list[float], flexion_deg) -> np.ndarray:
+        """``values`` (one of this sweep's curves) at any flexion, linear between angles."""
+        angles = np.asarray(self.flexion_deg)
+        order = np.argsort(angles)
+        return np.interp(flexion_deg, angles[order], np.asarray(values)[order])
+
+    def strain_at(self, name: str, flexion_deg) -> np.ndarray:
+        return self.along(self.strain[name], flexion_deg)
+
+
+class LachmanAssessment(BaseModel):
+    att_89_mm: float
+    att_134_mm: float
+    difference_from_intact_mm: float
+    ikdc_grade: str
+
+
+class ActivityStrains(BaseModel):
+    peak_strain: dict[str, float]  # every ligament but the graft
+    peak_graft_strain: float | None = None  # None for a knee without a graft
+    slack_fraction: float | None = None
+    graft_strain: list[float] | None = None  # per per cent of the cycle
+
+
+class Assessment(BaseModel):
+    strain_error: dict[str, float | None]  # per Table 3.4 column and "total"; None where the knee lacks it
+    lachman: LachmanAssessment
+    activities: dict[str, ActivityStrains]
+
+
+class CandidateResult(Assessment):
+    id: str
+    kind: Kind
+    bundles: int
+    kept_native: list[str]
+    tibial_offset_mm: Offset2
+    femoral_offset_mm: Offset3
+    graft: str
+    stiffness_n_per_mm: float
+    pretension_n: float | None = None
+    fixation_flexion_deg: float | None = None
+    resting_length_change_pct: float | None = None
+    ranking_error: float
+    rank: int
+    pareto: bool
+    why: str
+    curves: Curves
+
+    @model_validator(mode="before")
+    @classmethod
+    def _kind_of_older_plans(cls, data):
+        """Plans stored before the candidate kinds name one by its bundle count."""
+        if isinstance(data, dict) and "kind" not in data:
+            data = {**data, "kind": "single" if data.get("bundles") == 1 else "double", "kept_native": []}
+        return data
+
+    def candidate(self) -> Candidate:
+        tension = (Pretension(pretension_n=self.pretension_n, fixation_flexion_deg=self.fixation_flexion_deg)
+                   if self.pretension_n is not None else
+                   RestingLength(resting_length_change_pct=self.resting_length_change_pct))
+        return Candidate(id=self.id, bundles=self.kind, tibial_offset_mm=self.tibial_offset_mm,
+                         femoral_offset_mm=self.femoral_offset_mm, tension=tension, graft=self.graft,
+                         stiffness_n_per_mm=self.stiffness_n_per_mm)
+
+    @property
+    def tension_value(self) -> float:
+        """The tension choice's one number: pretension (N) or resting-length change (%)."""
+        return self.pretension_n if self.pretension_n is not None else self.resting_length_change_pct
+
+
+class FailedCandidate(BaseModel):
+    id: str
+    error: str
+
+
+class ReferenceLachman(BaseModel):
+    att_89_mm: float
+    att_134_mm: float
+
+
+class Reference(BaseModel):
+    lachman: ReferenceLachman
+    curves: Curves
+
+
+class DeficientResult(Assessment):
+    curves: Curves
+
+
+class PlanResult(BaseModel):
+    elapsed_s: float
+    ranking_columns: list[str]  # the ligaments every candidate has: the ranking's sum
+    reference: Reference  # the intact twin
+    acl_deficient: DeficientResult
+    options: PlanOptions
+    candidates: list[CandidateResult]  # best first
+    failed: list[FailedCandidate]
+    knees: dict[str, str]  # "injured", "intact": model files (TOML), so a plan is enough to show it
+    models: dict[str, str] | None = None  # content hashes, where the service stored the knees
+
+    def entry(self, candidate_id: str) -> CandidateResult:
+        for e in self.candidates:
+            if e.id == candidate_id:
+                return e
+        raise KeyError(f"candidate_id: no candidate {candidate_id!r} in this plan")
