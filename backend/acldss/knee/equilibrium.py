@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import newton
 from .dynamics import ForwardSimulation
 from .errors import ConvergenceError
 from .forces import ExternalLoad, Workspace
@@ -66,7 +67,7 @@ def _settled(model: KneeModel, q: np.ndarray, load: ExternalLoad | None, free: l
 
 
 def _iterate(model: KneeModel, q0, load: ExternalLoad | None, free, max_iter: int) -> np.ndarray:
-    """Damped Newton on the free coordinates' generalised forces.
+    """Damped Newton on the free coordinates' generalised forces (compiled: ``newton.iterate``).
 
     Each step is first the (barely damped) Newton step on the symmetrised stiffness: for
     forces that are an energy's gradient it converges fast and, where the stiffness is
@@ -74,62 +75,22 @@ def _iterate(model: KneeModel, q0, load: ExternalLoad | None, free, max_iter: in
     retried from the last pose as a Levenberg-Marquardt step on the residual itself (its
     true Jacobian, so a descent direction even where the stiffness is indefinite or the
     load follows the tibia), more damped at each retry."""
-    free = list(free)
-    n = len(free)
-    is_translation = np.array(free) < 3
+    free = np.array(free, dtype=np.int64)
+    is_translation = free < 3
     weight = np.where(is_translation, 1.0, 1.0 / LEVER_M)
     tolerance = np.where(is_translation, FORCE_TOL_N, MOMENT_TOL_NM)
-    q = np.array(q0, dtype=float)
-    ws = Workspace(model, n + 1)
-    damping, best = 0.0, None
-    for _ in range(max_iter):
-        ws.q[:] = q
-        ws.q[np.arange(1, n + 1), free] += FD_STEP
-        tau = ws.evaluate(False, load)[:, free]
-        r = tau[0]
-        m = float(np.sum((r * weight) ** 2))
-        if best is not None and m > best[0]:  # the last step made things worse: retry it damped
-            _, q, r, jacobian = best
-            damping = max(damping * 10.0, 1e-6)
-            if damping > 1e8:
-                break
-        else:
-            if np.all(np.abs(r) < tolerance):
-                if np.any(q < model.lower) or np.any(q > model.upper):
-                    bad = [COORDINATES[i] for i in range(6) if not model.lower[i] <= q[i] <= model.upper[i]]
-                    raise ConvergenceError(f"equilibrium lies outside the joint range of {bad}")
-                return q
-            jacobian = (tau[1:] - r).T / FD_STEP  # d tau / d q
-            best = (m, q, r, jacobian)
-            damping = damping / 3.0 if damping > 1e-6 else 0.0
-        try:
-            dx = _newton_step(jacobian, r) if damping == 0.0 else _marquardt_step(jacobian, r, weight, damping)
-        except np.linalg.LinAlgError:
-            damping = max(damping * 10.0, 1e-6)
-            continue
-        limit = MAX_STEP[free]
-        dx *= min(1.0, float(np.min(limit / np.maximum(np.abs(dx), 1e-300))))
-        q = q.copy()
-        q[free] += dx
-    raise _Stalled(f"equilibrium not found in {max_iter} iterations (residual {np.sqrt(best[0]):.3g} N); "
-                   "the knee may have no stable pose under this load", best[1])
-
-
-NEWTON_DAMPING = 1e-6  # of each diagonal stiffness: a near-singular knee moves least
-
-
-def _newton_step(jacobian: np.ndarray, r: np.ndarray) -> np.ndarray:
-    stiffness = -0.5 * (jacobian + jacobian.T)
-    diag = np.maximum(np.abs(np.diag(stiffness)), 1e-9)
-    return np.linalg.solve(stiffness + NEWTON_DAMPING * np.diag(diag), r)
-
-
-def _marquardt_step(jacobian: np.ndarray, r: np.ndarray, weight: np.ndarray, damping: float) -> np.ndarray:
-    """The step minimising |W (r + J dx)|^2 + damping |D dx|^2, D the scale of W J."""
-    wj = weight[:, None] * jacobian
-    normal = wj.T @ wj
-    scale = np.maximum(np.diag(normal), 1e-12 * np.max(np.diag(normal)) + 1e-300)
-    return -np.linalg.solve(normal + damping * np.diag(scale), wj.T @ (weight * r))
+    ws = Workspace(model, len(free) + 1)
+    point, direction = ws.set_load(load)
+    status, q, merit = newton.iterate(np.array(q0, dtype=float), free, weight, tolerance, MAX_STEP[free], FD_STEP,
+                                      max_iter, point, direction, model.n_bundles, ws.q, ws.v, ws.magnitude,
+                                      ws.scratch, ws.kernel_outputs, ws.arrays)
+    if status == newton.STALLED:
+        raise _Stalled(f"equilibrium not found in {max_iter} iterations (residual {np.sqrt(merit):.3g} N); "
+                       "the knee may have no stable pose under this load", q)
+    if np.any(q < model.lower) or np.any(q > model.upper):
+        bad = [COORDINATES[i] for i in range(6) if not model.lower[i] <= q[i] <= model.upper[i]]
+        raise ConvergenceError(f"equilibrium lies outside the joint range of {bad}")
+    return q
 
 
 def _halving(q_from, start: float, stop: float, min_step: float, step, last_resort) -> np.ndarray:
@@ -259,6 +220,20 @@ def follow_flexion(model: KneeModel, q_from, flexion: float) -> np.ndarray:
     in_tibia = old.R[0].T @ (centre - old.p[0])
     q[:3] = centre - new.R[0] @ in_tibia
     return q
+
+
+PREDICTION_TRUST = np.array([1e-3, 1e-3, 1e-3, np.radians(1.0), np.radians(1.0), np.radians(1.0)])  # m, rad
+
+
+def from_prediction(model: KneeModel, predicted: np.ndarray, load: ExternalLoad | None = None) -> np.ndarray | None:
+    """The equilibrium near ``predicted`` (a sweep's extrapolation from its last two
+    poses), or None where it is not found close by (the continuation then takes over, so a
+    prediction never moves a sweep to another branch)."""
+    try:
+        q = solve(model, predicted, load, settle=False)
+    except ConvergenceError:
+        return None
+    return q if np.all(np.abs(q - predicted) <= PREDICTION_TRUST) else None
 
 
 def flex_to(model: KneeModel, q_from, start: float, stop: float, min_step: float = np.radians(0.1)) -> np.ndarray:

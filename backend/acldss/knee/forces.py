@@ -61,7 +61,24 @@ def _kernel_arrays(model: KneeModel) -> tuple:
 
 class Workspace:
     """Output and scratch arrays for evaluating ``batch`` poses of one model, made once so
-    that a solver's inner loop allocates nothing (ARCHITECTURE.md, "The engine's shape")."""
+    that a solver's inner loop allocates nothing (ARCHITECTURE.md, "The engine's shape").
+
+    Per pose b (B poses; E elements: the n bundles, then the muscles; F contact faces):
+
+    - ``q[b]`` (6,): the coordinates, ``kinematics.COORDINATES`` order: translations (m,
+      femur frame), then flexion, adduction, internal rotation (rad);
+    - ``v[b]`` (6,): their rates (m/s, rad/s), read only when moving;
+    - ``magnitude[b]``: the external load's magnitude (N);
+    - ``tau[b]`` (6,): generalised forces on the coordinates (N, then N m);
+    - ``lengths[b]``, ``tensions[b]`` (E,): path lengths (m) and tensions (N);
+    - ``depth[b]``, ``pressure[b]`` (F,): each face's penetration (m) and pressure (Pa),
+      filled only when every face is asked for;
+    - ``contact_force[b]``, ``contact_moment[b]`` (3,): the contact wrench on the tibia,
+      femur frame, about the tibia origin (N, N m).
+
+    ``scratch`` are the path kernel's work arrays, ``arrays`` the model's kernel inputs
+    (``_kernel_arrays``), both in ``_forces``' argument order.
+    """
 
     def __init__(self, model: KneeModel, batch: int):
         self.model = model
@@ -72,23 +89,31 @@ class Workspace:
         self.lengths, self.tensions = np.empty((batch, n_elements)), np.empty((batch, n_elements))
         self.depth, self.pressure = np.empty((batch, n_faces)), np.empty((batch, n_faces))
         self.contact_force, self.contact_moment = np.empty((batch, 3)), np.empty((batch, 3))
-        self._scratch = path_scratch(model.paths)
-        self._arrays = _kernel_arrays(model)
+        self.scratch = path_scratch(model.paths)
+        self.arrays = _kernel_arrays(model)
+
+    def set_load(self, load: ExternalLoad | None) -> tuple[np.ndarray, np.ndarray]:
+        """The load's point and direction, its magnitude into ``self.magnitude``."""
+        if load is None:
+            self.magnitude[:] = 0.0
+            return _NOWHERE, _NOWHERE
+        self.magnitude[:] = load.magnitude_n
+        return load.point, load.direction
+
+    @property
+    def kernel_outputs(self) -> tuple:
+        """The arrays ``_forces`` writes, in its argument order (after the scratch arrays)."""
+        return (self.tau, self.lengths, self.tensions, self.depth, self.pressure, self.contact_force,
+                self.contact_moment)
 
     def evaluate(self, moving: bool, load: ExternalLoad | None, gravity: bool = True,
                  every_face: bool = False) -> np.ndarray:
         """Forces at the configurations in ``self.q`` (and rates ``self.v`` if ``moving``);
         returns ``self.tau``, which the next call overwrites.  Per-face contact depth and
         pressure are filled only ``every_face`` (the solvers need the wrench alone)."""
-        if load is None:
-            point = direction = _NOWHERE
-            self.magnitude[:] = 0.0
-        else:
-            point, direction = load.point, load.direction
-            self.magnitude[:] = load.magnitude_n
+        point, direction = self.set_load(load)
         _forces(self.q, self.v, moving, gravity, every_face, point, direction, self.magnitude, self.model.n_bundles,
-                *self._scratch, self.tau, self.lengths, self.tensions, self.depth, self.pressure,
-                self.contact_force, self.contact_moment, *self._arrays)
+                *self.scratch, *self.kernel_outputs, *self.arrays)
         return self.tau
 
 

@@ -9,6 +9,7 @@ import numpy as np
 from pydantic import BaseModel
 
 from ..knee import equilibrium
+from ..knee.kinematics import FLEXION
 from ..knee.model import KneeModel
 from .readout import KneeState, knee_state
 
@@ -34,9 +35,15 @@ def passive_flexion(model: KneeModel, start_deg: float = 80.0, stop_deg: float =
     count = int(round(abs(stop_deg - start_deg) / step_deg)) + 1
     angles = np.linspace(start_deg, stop_deg, count)
     q = equilibrium.unloaded_pose(model, np.radians(angles[0]))
-    points, previous = [], angles[0]
+    points, previous, q_before = [], angles[0], None
     for angle in angles:
-        q = equilibrium.flex_to(model, q, np.radians(previous), np.radians(angle))
+        solved = None
+        if q_before is not None:  # equal steps: the secant through the last two poses predicts the next
+            predicted = 2.0 * q - q_before
+            predicted[FLEXION] = np.radians(angle)
+            solved = equilibrium.from_prediction(model, predicted)
+        q_before, q = q, solved if solved is not None else equilibrium.flex_to(model, q, np.radians(previous),
+                                                                                np.radians(angle))
         previous = angle
         state = knee_state(model, q)
         coords = state["coordinates"]
