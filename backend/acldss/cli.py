@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 from pathlib import Path
@@ -15,6 +16,7 @@ from .knee.geometry import bone_meshes, plateau_mesh
 from .knee.model import acl_deficient, compile_model
 from .knee.schema import DEFAULT_MODEL, load_spec
 from .outcomes import classify
+from .planning.candidates import GRAFT_STIFFNESS_N_PER_MM
 
 
 def _floats(text: str) -> list[float]:
@@ -141,16 +143,12 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from .knee.model import load_model
-    from .planning import knees_for, plan
+    from .planning import plan
     from .planning.cache import ResultCache
     from .planning.candidates import PlanOptions
     from .planning.table import strain_error_tables
 
-    model = load_model(args.model)
-    twin_path = Path(args.model).with_name(f"{Path(args.model).stem}-intact-twin.toml") if args.model else None
-    twin = load_model(twin_path) if twin_path is not None and twin_path.exists() else None
-    injured, intact = knees_for(model, twin)
+    injured, intact = _knees_of(args)
     options = PlanOptions()
     if args.candidates:
         from .calibration.inputs import read_json_as
@@ -178,6 +176,86 @@ def cmd_plan(args) -> int:
     print(f"\n{result.candidates[0].why}")
     for failure in result.failed:
         print(f"not simulated: {failure.id}: {failure.error}")
+    return 0
+
+
+def _knees_of(args):
+    from .knee.model import load_model
+    from .planning import knees_for
+
+    model = load_model(args.model)
+    twin_path = Path(args.model).with_name(f"{Path(args.model).stem}-intact-twin.toml") if args.model else None
+    return knees_for(model, load_model(twin_path) if twin_path is not None and twin_path.exists() else None)
+
+
+def _tension(args):
+    from .planning.candidates import Pretension, RestingLength
+
+    if args.resting_length is not None:
+        return RestingLength(resting_length_change_pct=args.resting_length)
+    return Pretension(pretension_n=40.0 if args.pretension is None else args.pretension,
+                      fixation_flexion_deg=args.fixation)
+
+
+def _offsets(text: str, size: int, name: str) -> list[list[float]]:
+    try:
+        out = [[float(v) for v in part.split(",")] for part in text.split(";") if part.strip()]
+    except ValueError:
+        raise ValueError(f"{name}: give numbers, e.g. \"0,0;5,-2\"") from None
+    if not out or any(len(o) != size or not all(map(math.isfinite, o)) for o in out):
+        raise ValueError(f"{name}: each position is {size} finite numbers separated by commas")
+    return out
+
+
+def _candidate_line(e) -> str:
+    gait = e.activities["gait"]
+    return (f"{e.id:28s} {e.ranking_error:10.3f} {e.lachman.difference_from_intact_mm:+10.2f} {e.lachman.ikdc_grade:>4s} "
+            f"{gait.peak_graft_strain * 100:8.1f}% {gait.slack_fraction * 100:5.0f}%")
+
+
+CANDIDATE_HEADER = f"{'candidate':28s} {'strain err':>10s} {'134 N diff':>10s} {'IKDC':>4s} {'gait peak':>9s} {'slack':>6s}"
+
+
+def cmd_plan_what_if(args) -> int:
+    from .planning.explore import candidate, what_if
+
+    tibial = _offsets(args.tibial, 2, "tibial")
+    femoral = _offsets(args.femoral, 3, "femoral") if args.femoral else [[0.0, 0.0, 0.0]]
+    if len(femoral) not in (1, len(tibial)):
+        raise ValueError("femoral: give one femoral position, or one per tibial position")
+    femoral = femoral * len(tibial) if len(femoral) == 1 else femoral
+    tension = _tension(args)
+    candidates = [candidate(args.bundles, t, f, args.graft, tension, f"{args.bundles}-t[{t[0]:g},{t[1]:g}]"
+                            + (f"-f[{f[0]:g},{f[1]:g},{f[2]:g}]" if any(f) else "")) for t, f in zip(tibial, femoral,
+                                                                                                       strict=True)]
+    result = what_if(*_knees_of(args), candidates, args.flexion)
+    if args.json:
+        print(result.model_dump_json())
+        return 0
+    print(f"{CANDIDATE_HEADER} {'time':>8s}")
+    for e in result.candidates:
+        print(f"{_candidate_line(e)} {e.elapsed_s * 1e3:6.0f} ms")
+    for failure in result.failed:
+        print(f"not simulated: {failure.id}: {failure.error}")
+    return 0 if result.candidates else 3
+
+
+def cmd_plan_optimise(args) -> int:
+    from .planning.explore import optimise
+
+    result = optimise(*_knees_of(args), args.bundles, args.graft, _tension(args), args.flexion, args.femoral_free)
+    if args.json:
+        print(result.model_dump_json())
+        return 0
+    best = result.best
+    print(f"{result.evaluations} positions simulated in {result.elapsed_s:.1f} s; the grid's best, {result.grid_best_id}, "
+          f"has strain error {result.grid_best_error:.3f}")
+    print(CANDIDATE_HEADER)
+    print(_candidate_line(best))
+    print(f"optimum: tibial offset [{best.tibial_offset_mm[0]:+.2f}, {best.tibial_offset_mm[1]:+.2f}] mm"
+          + (f", femoral [{best.femoral_offset_mm[0]:+.2f}, {best.femoral_offset_mm[1]:+.2f}] mm"
+             if args.femoral_free else ""))
+    print("within 5 % of it: tibial offsets " + " ".join(f"[{a:+.1f},{b:+.1f}]" for a, b in result.region_tibial_mm))
     return 0
 
 
@@ -433,6 +511,23 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("--top", type=int, default=10, help="candidates to list (default 10)")
     pl.add_argument("--no-cache", action="store_true", help="recompute every candidate")
     pl.set_defaults(func=cmd_plan)
+    explore = pl.add_subparsers(dest="action", required=False, metavar="{what-if,optimise}")
+    what = explore.add_parser("what-if", help="simulate named tunnel positions, each judged as in a plan")
+    what.add_argument("--tibial", required=True, help='tibial offsets mm, "anterior,lateral;anterior,lateral;..."')
+    what.add_argument("--femoral", help='femoral offsets mm, "anterior,superior,lateral;..." (one, or one per tibial)')
+    opt = explore.add_parser("optimise", help="the tunnel position that minimises the plan's criterion (nlopt)")
+    opt.add_argument("--femoral-free", action="store_true", help="move the femoral tunnel too (within 5 mm)")
+    for sp, func in ((what, cmd_plan_what_if), (opt, cmd_plan_optimise)):
+        sp.add_argument("--model", help="a calibrated knee (its intact twin beside it) or an intact knee")
+        sp.add_argument("--bundles", choices=["single", "double", "am_augmentation"], default="single")
+        sp.add_argument("--graft", choices=sorted(GRAFT_STIFFNESS_N_PER_MM), default="bptb")
+        tension = sp.add_mutually_exclusive_group()
+        tension.add_argument("--pretension", type=float, help="N at fixation (default 40)")
+        tension.add_argument("--resting-length", type=float, help="zero-load length change from native, %%")
+        sp.add_argument("--fixation", type=float, default=30.0, help="fixation flexion, deg (default 30)")
+        sp.add_argument("--flexion", type=float, default=25.0, help="Lachman test flexion, deg (default 25)")
+        sp.add_argument("--json", action="store_true", help="print JSON instead of a table")
+        sp.set_defaults(func=func)
 
     view = sub.add_parser("viewer", help="show a plan in 3D (viser), or export it as one HTML file")
     view.add_argument("action", nargs="?", choices=["serve", "export"], default="serve")

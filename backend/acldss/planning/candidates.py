@@ -44,6 +44,13 @@ class RestingLength(ClosedModel):
     resting_length_change_pct: Annotated[float, Field(ge=-15.0, le=15.0)]
 
 
+def tension_label(tension: Pretension | RestingLength) -> str:
+    """The tension's part of a candidate id: p40 (N of pretension) or r-2 (% resting length)."""
+    if isinstance(tension, Pretension):
+        return f"p{tension.pretension_n:g}"
+    return f"r{tension.resting_length_change_pct:+g}"
+
+
 def octagon_offsets(apothem_mm: float = OCTAGON_APOTHEM_MM) -> list[list[float]]:
     """The footprint centre, then the octagon's vertices from anterior, turning lateral."""
     radius = apothem_mm / math.cos(math.pi / 8)
@@ -90,8 +97,7 @@ class PlanOptions(ClosedModel):
                             parts = [ID_PREFIX[bundles], f"t{t}"]
                             if len(self.femoral_offsets_mm) > 1:
                                 parts.append(f"f{f}")
-                            parts.append(f"p{tension.pretension_n:g}" if isinstance(tension, Pretension)
-                                         else f"r{tension.resting_length_change_pct:+g}")
+                            parts.append(tension_label(tension))
                             parts.append(graft)
                             out.append(Candidate(id="-".join(parts), bundles=bundles, tibial_offset_mm=tibial,
                                                  femoral_offset_mm=femoral, tension=tension, graft=graft,
