@@ -9,7 +9,7 @@ stiffness k = E A, muscle maximum force) by s^2.  Moduli, strains, damping, acti
 and angles are size-free and stay.
 
 Mirroring: a left knee is stored as the mirror image z -> -z of the right-knee geometry,
-so the engine's frames stay right-handed; ``knee_state`` reports lateral translation,
+so the engine's frames stay right-handed; ``knee_states`` reports lateral translation,
 adduction and internal rotation of a left knee with their signs turned, so that they keep
 their clinical meaning.
 

@@ -143,12 +143,14 @@ def _forces(q, v, moving, gravity, every_face, load_point, load_direction, load_
             sphere_centers, radii, modulus, thickness, nonlinear, dissipation, mass, com, gravity_vector,
             coordinate_damping):
     R, axes = np.empty((3, 3)), np.empty((3, 3))
+    omega, force, moment, applied = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     n_femur, n_tibia = femur_points.shape[0], tibia_points.shape[0]
     for i in range(q.shape[0]):
         frame(q[i], R, axes)
         p = q[i, :3]
         lin = v[i, :3]
-        omega = axes.T @ v[i, 3:]
+        for r in range(3):  # the angular velocity from the rotation rates (rows of axes)
+            omega[r] = axes[0, r] * v[i, 3] + axes[1, r] * v[i, 4] + axes[2, r] * v[i, 5]
         dpos = path_geometry(R, p, lin, omega, moving, q[i, FLEXION], v[i, FLEXION], femur_points, tibia_points,
                              pat_center, pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner, seg_wrap,
                              wrap_center, wrap_radius, wrap_sense, lengths[i], rates, x, vel, unit)
@@ -162,28 +164,45 @@ def _forces(q, v, moving, gravity, every_face, load_point, load_direction, load_
         for j in range(fmax.shape[0]):
             tensions[i, n_bundles + j] = tendon_force(lengths[i, n_bundles + j], fmax[j], opt[j], slack[j],
                                                       pennation[j], activation[j])
-        force, moment = np.zeros(3), np.zeros(3)
+        force[:] = 0.0
+        moment[:] = 0.0
         patella_flexion = path_wrench(p, n_femur, n_tibia, seg_start, seg_end, owner, x, unit, tensions[i], dpos,
                                       force, moment)
         contact_wrench(R, p, lin, omega, moving, every_face, centroids, areas, compartment, cell_faces, cell_start,
                        cell_center, cell_radius, cell_compartment, sphere_centers, radii, modulus, thickness,
                        nonlinear, dissipation, depth[i], pressure[i], contact_force[i], contact_moment[i])
-        force += contact_force[i]
-        moment += contact_moment[i]
+        for r in range(3):
+            force[r] += contact_force[i, r]
+            moment[r] += contact_moment[i, r]
         if gravity:
-            weight = mass * gravity_vector
-            arm = R @ com
-            force += weight
-            moment += np.cross(arm, weight)
+            _add_point_force(R, com, gravity_vector, mass, force, moment)
         if load_magnitude[i] != 0.0:
-            applied = (R @ load_direction) * load_magnitude[i]
-            force += applied
-            moment += np.cross(R @ load_point, applied)
-        tau[i, :3] = force
-        tau[i, 3:] = axes @ moment
+            for r in range(3):  # the load's direction turns with the tibia
+                applied[r] = R[r, 0] * load_direction[0] + R[r, 1] * load_direction[1] + R[r, 2] * load_direction[2]
+            _add_point_force(R, load_point, applied, load_magnitude[i], force, moment)
+        for r in range(3):
+            tau[i, r] = force[r]
+            tau[i, 3 + r] = axes[r, 0] * moment[0] + axes[r, 1] * moment[1] + axes[r, 2] * moment[2]
         tau[i, FLEXION] += patella_flexion
         if moving:
-            tau[i] -= coordinate_damping * v[i]
+            for r in range(6):
+                tau[i, r] -= coordinate_damping[r] * v[i, r]
+
+
+@njit(cache=True)
+def _add_point_force(R, point, direction, magnitude, force, moment):
+    """Add ``magnitude`` times ``direction`` (femur frame), applied at the tibial ``point``
+    (tibia frame), to the force and to the moment about the tibia origin."""
+    f0, f1, f2 = magnitude * direction[0], magnitude * direction[1], magnitude * direction[2]
+    a0 = R[0, 0] * point[0] + R[0, 1] * point[1] + R[0, 2] * point[2]
+    a1 = R[1, 0] * point[0] + R[1, 1] * point[1] + R[1, 2] * point[2]
+    a2 = R[2, 0] * point[0] + R[2, 1] * point[1] + R[2, 2] * point[2]
+    force[0] += f0
+    force[1] += f1
+    force[2] += f2
+    moment[0] += a1 * f2 - a2 * f1
+    moment[1] += a2 * f0 - a0 * f2
+    moment[2] += a0 * f1 - a1 * f0
 
 
 def potential_energy(model: KneeModel, q) -> np.ndarray:

@@ -189,31 +189,35 @@ def path_geometry(R, p, lin, omega, moving, flexion, flexion_rate, femur_points,
             x[nf + i, r] = p[r] + R[r, 0] * tibia_points[i, 0] + R[r, 1] * tibia_points[i, 1] \
                 + R[r, 2] * tibia_points[i, 2]
         if moving:
-            a = x[nf + i] - p
-            vel[nf + i, 0] = lin[0] + omega[1] * a[2] - omega[2] * a[1]
-            vel[nf + i, 1] = lin[1] + omega[2] * a[0] - omega[0] * a[2]
-            vel[nf + i, 2] = lin[2] + omega[0] * a[1] - omega[1] * a[0]
+            a0, a1, a2 = x[nf + i, 0] - p[0], x[nf + i, 1] - p[1], x[nf + i, 2] - p[2]
+            vel[nf + i, 0] = lin[0] + omega[1] * a2 - omega[2] * a1
+            vel[nf + i, 1] = lin[1] + omega[2] * a0 - omega[0] * a2
+            vel[nf + i, 2] = lin[2] + omega[0] * a1 - omega[1] * a0
     dpos = np.empty(3)
     patella_position(flexion, pat_center, pat_radius, pat_angle0, pat_ratio, x[nf + nt], dpos)
-    vel[nf + nt] = dpos * flexion_rate
+    for r in range(3):
+        vel[nf + nt, r] = dpos[r] * flexion_rate
     lengths[:] = 0.0
     rates[:] = 0.0
     grad = np.empty(3)
     for s in range(seg_start.shape[0]):
         w = seg_wrap[s]
+        start, end = seg_start[s], seg_end[s]
         if w >= 0:
-            tibia_first = seg_start[s] >= nf
-            a, b = (seg_end[s], seg_start[s]) if tibia_first else (seg_start[s], seg_end[s])
+            tibia_first = start >= nf
+            a, b = (end, start) if tibia_first else (start, end)
             length = wrapped_segment(x[a], x[b], wrap_center[w], wrap_radius[w], wrap_sense[w], grad)
-            unit[s] = -grad if tibia_first else grad
+            sign = -1.0 if tibia_first else 1.0
+            for r in range(3):
+                unit[s, r] = sign * grad[r]
         else:
-            d = x[seg_end[s]] - x[seg_start[s]]
-            length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-            unit[s] = d / length
+            d0, d1, d2 = x[end, 0] - x[start, 0], x[end, 1] - x[start, 1], x[end, 2] - x[start, 2]
+            length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            unit[s, 0], unit[s, 1], unit[s, 2] = d0 / length, d1 / length, d2 / length
         lengths[owner[s]] += length
         if moving:
-            dv = vel[seg_end[s]] - vel[seg_start[s]]
-            rates[owner[s]] += unit[s, 0] * dv[0] + unit[s, 1] * dv[1] + unit[s, 2] * dv[2]
+            rates[owner[s]] += (unit[s, 0] * (vel[end, 0] - vel[start, 0]) + unit[s, 1] * (vel[end, 1] - vel[start, 1])
+                                + unit[s, 2] * (vel[end, 2] - vel[start, 2]))
     return dpos
 
 
@@ -224,14 +228,18 @@ def path_wrench(p, n_femur, n_tibia, seg_start, seg_end, owner, x, unit, tension
     patella = n_femur + n_tibia
     flexion_force = 0.0
     for s in range(seg_start.shape[0]):
-        pull = tension[owner[s]] * unit[s]  # on the segment's start point, towards its end
+        t = tension[owner[s]]  # pulls the segment's start point towards its end, the end back
+        u0, u1, u2 = t * unit[s, 0], t * unit[s, 1], t * unit[s, 2]
         for point, sign in ((seg_start[s], 1.0), (seg_end[s], -1.0)):
+            f0, f1, f2 = sign * u0, sign * u1, sign * u2
             if n_femur <= point < patella:
-                a = x[point] - p
-                force += sign * pull
-                moment[0] += sign * (a[1] * pull[2] - a[2] * pull[1])
-                moment[1] += sign * (a[2] * pull[0] - a[0] * pull[2])
-                moment[2] += sign * (a[0] * pull[1] - a[1] * pull[0])
+                a0, a1, a2 = x[point, 0] - p[0], x[point, 1] - p[1], x[point, 2] - p[2]
+                force[0] += f0
+                force[1] += f1
+                force[2] += f2
+                moment[0] += a1 * f2 - a2 * f1
+                moment[1] += a2 * f0 - a0 * f2
+                moment[2] += a0 * f1 - a1 * f0
             elif point == patella:
-                flexion_force += sign * (pull[0] * dpos[0] + pull[1] * dpos[1] + pull[2] * dpos[2])
+                flexion_force += f0 * dpos[0] + f1 * dpos[1] + f2 * dpos[2]
     return flexion_force

@@ -11,7 +11,7 @@ from pydantic import BaseModel
 from ..knee import equilibrium
 from ..knee.kinematics import FLEXION
 from ..knee.model import KneeModel
-from .readout import KneeState, knee_state
+from .readout import KneeState, knee_states
 
 
 class FlexionPoint(KneeState):
@@ -35,7 +35,7 @@ def passive_flexion(model: KneeModel, start_deg: float = 80.0, stop_deg: float =
     count = int(round(abs(stop_deg - start_deg) / step_deg)) + 1
     angles = np.linspace(start_deg, stop_deg, count)
     q = equilibrium.unloaded_pose(model, np.radians(angles[0]))
-    points, previous, q_before = [], angles[0], None
+    poses, previous, q_before = [], angles[0], None
     for angle in angles:
         solved = None
         if q_before is not None:  # equal steps: the secant through the last two poses predicts the next
@@ -45,8 +45,8 @@ def passive_flexion(model: KneeModel, start_deg: float = 80.0, stop_deg: float =
         q_before, q = q, solved if solved is not None else equilibrium.flex_to(model, q, np.radians(previous),
                                                                                 np.radians(angle))
         previous = angle
-        state = knee_state(model, q)
-        coords = state["coordinates"]
-        points.append(FlexionPoint(flexion_deg=float(angle), anterior_translation_mm=coords["anterior_translation_mm"],
-                                   internal_rotation_deg=coords["internal_rotation_deg"], **state))
+        poses.append(q)
+    points = [FlexionPoint(flexion_deg=float(angle), anterior_translation_mm=state["coordinates"]["anterior_translation_mm"],
+                           internal_rotation_deg=state["coordinates"]["internal_rotation_deg"], **state)
+              for angle, state in zip(angles, knee_states(model, np.array(poses)), strict=True)]
     return FlexionResult(elapsed_s=time.perf_counter() - started, points=points)

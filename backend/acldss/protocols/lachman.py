@@ -22,7 +22,7 @@ from ..knee.forces import ExternalLoad, evaluate
 from ..knee.kinematics import FLEXION, tibia_pose
 from ..knee.model import KneeModel, with_activation
 from ..knee.names import ACL
-from .readout import KneeState, knee_state
+from .readout import KneeState, knee_states
 
 # The load levels every Lachman in the package reads: the KT-1000's 67, 89 (20 lb) and
 # 134 N (30 lb, its maximum manual force) and steps between them.
@@ -97,11 +97,11 @@ class LachmanResult(BaseModel):
 
 
 def _result(model, flexion_deg, solver, q0, levels, started, **extra) -> LachmanResult:
-    points = []
-    for force, q in levels:
-        state = knee_state(model, q, lachman_load(model, force))
-        points.append(LachmanPoint(force_n=force, anterior_translation_mm=anterior_translation_mm(model, q0, q),
-                                   internal_rotation_deg=state["coordinates"]["internal_rotation_deg"], **state))
+    forces = np.array([force for force, _ in levels])
+    states = knee_states(model, np.array([q for _, q in levels]), lachman_load(model, forces))
+    points = [LachmanPoint(force_n=force, anterior_translation_mm=anterior_translation_mm(model, q0, q),
+                           internal_rotation_deg=state["coordinates"]["internal_rotation_deg"], **state)
+              for (force, q), state in zip(levels, states, strict=True)]
     return LachmanResult(flexion_deg=flexion_deg, solver=solver, elapsed_s=time.perf_counter() - started,
                          points=points, **extra)
 

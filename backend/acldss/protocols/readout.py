@@ -54,22 +54,24 @@ class KneeState(BaseModel):
     contact_peak_pressure_mpa: float
 
 
-def knee_state(model: KneeModel, q: np.ndarray, load: ExternalLoad | None = None) -> dict:
+def knee_states(model: KneeModel, q: np.ndarray, load: ExternalLoad | None = None) -> list[dict]:
+    """The states at poses ``q`` (B,6), evaluated in one batch (``load``'s magnitude may be
+    one per pose): what ``KneeState`` and the protocols' points are made of."""
     ev = evaluate(model, q, load=load)
     n = model.n_bundles
     contact = ev.contact
-    pa = contact.pressure[0] * model.contact.areas
-    total = float(pa.sum())
-    cop = (pa @ model.contact.centroids / total * 1e3).tolist() if total > 0 else None
-    return {
-        "coordinates": coordinates_clinical(q, model.spec.side),
-        "ligaments": {
-            name: {"strain": float(ev.strains[0, i]), "force_n": float(ev.tensions[0, i]),
-                   "length_mm": float(ev.lengths[0, i] * 1e3)}
-            for i, name in enumerate(model.bundles.names)
-        },
-        "muscles": {name: {"force_n": float(ev.tensions[0, n + j])} for j, name in enumerate(model.muscles.names)},
-        "contact_force_n": float(np.linalg.norm(contact.force[0])),
-        "contact_center_of_pressure_mm": cop,
-        "contact_peak_pressure_mpa": float(contact.pressure[0].max() / 1e6),
-    }
+    states = []
+    for i in range(ev.q.shape[0]):
+        pa = contact.pressure[i] * model.contact.areas
+        total = float(pa.sum())
+        states.append({
+            "coordinates": coordinates_clinical(ev.q[i], model.spec.side),
+            "ligaments": {name: {"strain": float(ev.strains[i, e]), "force_n": float(ev.tensions[i, e]),
+                                 "length_mm": float(ev.lengths[i, e] * 1e3)}
+                          for e, name in enumerate(model.bundles.names)},
+            "muscles": {name: {"force_n": float(ev.tensions[i, n + j])} for j, name in enumerate(model.muscles.names)},
+            "contact_force_n": float(np.linalg.norm(contact.force[i])),
+            "contact_center_of_pressure_mm": (pa @ model.contact.centroids / total * 1e3).tolist() if total > 0 else None,
+            "contact_peak_pressure_mpa": float(contact.pressure[i].max() / 1e6),
+        })
+    return states
