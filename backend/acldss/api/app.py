@@ -12,7 +12,7 @@ from sqlalchemy.exc import DBAPIError, OperationalError
 from ..db.session import engine
 from ..jobs.queue import reachable
 from .frontend import mount as mount_frontend
-from .routers import auth, jobs, models, patients, reports, viewer
+from .routers import auth, jobs, models, patients, reports, viewer, whatif
 from .schemas import Health, Readiness
 
 log = logging.getLogger("acldss.api")
@@ -21,7 +21,8 @@ log = logging.getLogger("acldss.api")
 def create_app() -> FastAPI:
     app = FastAPI(title="acldss", version="0.1.0",
                   description="ACL reconstruction decision support: patients, calibration, planning.")
-    for router in (auth.router, patients.router, jobs.router, models.router, reports.router, viewer.router):
+    for router in (auth.router, patients.router, jobs.router, models.router, reports.router, viewer.router,
+                   whatif.router):
         app.include_router(router)
 
     @app.exception_handler(OperationalError)

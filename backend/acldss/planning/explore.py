@@ -16,13 +16,15 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Literal
 
 import nlopt
 import numpy as np
-from pydantic import BaseModel
+from pydantic import BaseModel, Field
 
 from ..knee.equilibrium import ConvergenceError
 from ..knee.model import KneeModel
+from ..knee.schema import ClosedModel
 from ..parallel import run_all
 from . import _ranked, _simulate_candidate, simulate
 from .candidates import (
@@ -30,6 +32,9 @@ from .candidates import (
     ID_PREFIX,
     OCTAGON_APOTHEM_MM,
     Candidate,
+    Kind,
+    Offset2,
+    Offset3,
     PlanOptions,
     Pretension,
     RestingLength,
@@ -71,6 +76,23 @@ def candidate(kind: str, tibial_mm, femoral_mm, graft: str, tension: Pretension 
                      tension=tension, graft=graft, stiffness_n_per_mm=GRAFT_STIFFNESS_N_PER_MM[graft])
 
 
+class Position(ClosedModel):
+    """One what-if: a candidate's choices, named by where its tunnels are."""
+
+    bundles: Kind = "single"
+    tibial_offset_mm: Offset2 = Field(description="[anterior, lateral] mm from the native footprint")
+    femoral_offset_mm: Offset3 = Field(default_factory=lambda: [0.0, 0.0, 0.0],
+                                       description="[anterior, superior, lateral] mm, femoral frame")
+    graft: Literal["bptb", "hamstring", "quadriceps", "native"] = "bptb"
+    tension: Pretension | RestingLength = Field(default_factory=lambda: Pretension(pretension_n=40.0))
+
+    def candidate(self) -> Candidate:
+        t, f = self.tibial_offset_mm, self.femoral_offset_mm
+        label = (f"{ID_PREFIX[self.bundles]}-t[{t[0]:g},{t[1]:g}]" + (f"-f[{f[0]:g},{f[1]:g},{f[2]:g}]" if any(f) else "")
+                 + f"-{tension_label(self.tension)}-{self.graft}")
+        return candidate(self.bundles, t, f, self.graft, self.tension, label)
+
+
 def _timed(task) -> tuple[Curves | str, float]:
     started = time.perf_counter()
     result = _simulate_candidate(task)
@@ -78,10 +100,11 @@ def _timed(task) -> tuple[Curves | str, float]:
 
 
 def what_if(injured: KneeModel, intact: KneeModel, candidates: list[Candidate], flexion_deg: float = 25.0,
-            workers: int | None = 1) -> WhatIf:
-    """Each candidate simulated and scored as in a plan of just these candidates."""
+            workers: int | None = 1, reference: Curves | None = None) -> WhatIf:
+    """Each candidate simulated and scored as in a plan of just these candidates;
+    ``reference``: the intact twin's curves where known (a plan's), else simulated."""
     started = time.perf_counter()
-    reference = simulate(intact, flexion_deg)
+    reference = reference or simulate(intact, flexion_deg)
     runs = run_all(_timed, [(injured, intact, c, flexion_deg, None) for c in candidates], workers, what="candidates")
     failed = [FailedCandidate(id=c.id, error=r) for c, (r, _) in zip(candidates, runs, strict=True) if isinstance(r, str)]
     done = [(c, r, t) for c, (r, t) in zip(candidates, runs, strict=True) if not isinstance(r, str)]

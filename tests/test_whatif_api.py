@@ -1,0 +1,68 @@
+"""What-if over HTTP against a started server: a grid position asked again gives the plan's
+own numbers; a position off the grid is scored the same way; bad input names its field;
+another clinician's plan stays invisible."""
+
+import pytest
+from acldss.knee.model import compile_model
+from acldss.knee.schema import loads_spec
+from acldss.planning.explore import Position, what_if
+from service import Service, environment, free_port, wait_for
+
+PATIENT = {"code": "WHATIF-1", "birth_year": 1990, "sex": "male", "height_m": 1.80, "mass_kg": 80.0,
+           "injured_side": "right"}
+INJURED = {"device": "KT-1000", "flexion_deg": 25, "knee": "injured", "date": "2026-12-01",
+           "points": [{"force_n": 0, "anterior_translation_mm": 0.0}, {"force_n": 30, "anterior_translation_mm": 3.2},
+                      {"force_n": 67, "anterior_translation_mm": 6.4}, {"force_n": 89, "anterior_translation_mm": 7.6},
+                      {"force_n": 134, "anterior_translation_mm": 9.6}]}
+PLAN = {"options": {"bundles": ["single"], "tibial_offsets_mm": [[0, 0], [5, 0]], "tensions": [{"pretension_n": 40}]}}
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory):
+    svc = Service(environment(tmp_path_factory.mktemp("whatif"), "sqlite"), free_port())
+    svc.serve(workers=1)
+    yield svc
+    svc.stop()
+
+
+@pytest.fixture(scope="module")
+def planned(service):
+    doctor = service.user("dr-what", "clinician")
+    pid = doctor.post("/api/v1/patients", json=PATIENT).json()["id"]
+    assert doctor.post(f"/api/v1/patients/{pid}/lachman-tests", json=INJURED).status_code == 201
+    job = wait_for(doctor, doctor.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 2}).json()["status_url"])
+    assert job["status"] == "succeeded", job
+    job = wait_for(doctor, doctor.post(f"/api/v1/patients/{pid}/plans", json=PLAN).json()["status_url"])
+    assert job["status"] == "succeeded", job
+    return doctor, pid, job["id"], doctor.get(job["result_url"]).json()
+
+
+def test_a_grid_position_asked_again_gives_the_plans_numbers(planned):
+    doctor, pid, plan_id, plan = planned
+    url = f"/api/v1/patients/{pid}/plans/{plan_id}/what-if"
+    for entry in plan["candidates"]:
+        answer = doctor.post(url, json={"tibial_offset_mm": entry["tibial_offset_mm"],
+                                        "tension": {"pretension_n": 40}}, timeout=120)
+        assert answer.status_code == 200, answer.text
+        got = answer.json()
+        assert got["strain_error"] == pytest.approx(entry["strain_error"], abs=1e-9)
+        assert got["lachman"] == pytest.approx(entry["lachman"], abs=1e-9)
+        assert got["elapsed_s"] > 0
+    # off the grid: what the engine computes on the plan's own knees, in this process
+    between = doctor.post(url, json={"tibial_offset_mm": [2.5, 0.0]}, timeout=120).json()
+    injured, intact = (compile_model(loads_spec(plan["knees"][k])) for k in ("injured", "intact"))
+    here = what_if(injured, intact, [Position(tibial_offset_mm=[2.5, 0.0]).candidate()]).candidates[0]
+    assert between["strain_error"] == pytest.approx(here.strain_error, abs=1e-9)
+    assert between["id"] == here.id == "sb-t[2.5,0]-p40-bptb"
+
+
+def test_bad_positions_and_other_clinicians(service, planned):
+    doctor, pid, plan_id, _ = planned
+    url = f"/api/v1/patients/{pid}/plans/{plan_id}/what-if"
+    wrong = doctor.post(url, json={"tibial_offset_mm": [1.0]})
+    assert wrong.status_code == 422 and wrong.json()["detail"][0]["loc"][:2] == ["body", "tibial_offset_mm"]
+    assert doctor.post(url, json={"tibial_offset_mm": [0, 0], "graft": "steel"}).status_code == 422
+    assert doctor.post(f"/api/v1/patients/{pid}/plans/not-a-plan/what-if", json={"tibial_offset_mm": [0, 0]}
+                       ).status_code == 404
+    other = service.user("dr-other", "clinician")
+    assert other.post(url, json={"tibial_offset_mm": [0, 0]}).status_code == 404
