@@ -154,7 +154,12 @@ def cmd_plan(args) -> int:
         from .calibration.inputs import read_json_as
 
         options = read_json_as(PlanOptions, args.candidates)
-    result = plan(injured, intact, options, progress=_progress_bar, cache=None if args.no_cache else ResultCache())
+    if args.uncertainty:
+        from .planning.uncertainty import plan_under_uncertainty
+
+        result = plan_under_uncertainty(injured, intact, options, args.uncertainty, args.seed, progress=_progress_bar)
+    else:
+        result = plan(injured, intact, options, progress=_progress_bar, cache=None if args.no_cache else ResultCache())
     if sys.stderr.isatty():
         print(file=sys.stderr)
     if args.json:
@@ -170,10 +175,14 @@ def cmd_plan(args) -> int:
           f"{'slack':>6s} pareto")
     for e in result.candidates[: args.top]:
         gait = e.activities["gait"]
+        odds = (f"  p_best {e.p_best:4.2f}, rank {e.rank_interval[0]}-{e.rank_interval[1]}"
+                if e.p_best is not None else "")
         print(f"{e.rank:4d} {e.id:24s} {e.ranking_error:10.3f} {e.lachman.difference_from_intact_mm:+10.2f}"
               f" {e.lachman.ikdc_grade:>4s} {gait.peak_graft_strain * 100:8.1f}% "
-              f"{gait.slack_fraction * 100:5.0f}% {'yes' if e.pareto else ''}")
+              f"{gait.slack_fraction * 100:5.0f}% {'yes' if e.pareto else '   '}{odds}")
     print(f"\n{result.candidates[0].why}")
+    if result.uncertainty is not None:
+        print(result.uncertainty.summary)
     for failure in result.failed:
         print(f"not simulated: {failure.id}: {failure.error}")
     return 0
@@ -510,6 +519,9 @@ def parser() -> argparse.ArgumentParser:
     pl.add_argument("--json", action="store_true", help="print the whole result as JSON")
     pl.add_argument("--top", type=int, default=10, help="candidates to list (default 10)")
     pl.add_argument("--no-cache", action="store_true", help="recompute every candidate")
+    pl.add_argument("--uncertainty", type=int, metavar="N", help="also plan over N knees drawn from the "
+                    "calibration's posterior: each candidate's probability of ranking first and rank interval")
+    pl.add_argument("--seed", type=int, default=0, help="of the posterior samples (default 0)")
     pl.set_defaults(func=cmd_plan)
     explore = pl.add_subparsers(dest="action", required=False, metavar="{what-if,optimise}")
     what = explore.add_parser("what-if", help="simulate named tunnel positions, each judged as in a plan")

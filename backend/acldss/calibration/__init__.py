@@ -15,7 +15,7 @@ from pydantic import BaseModel
 
 from ..knee.model import KneeModel, acl_deficient, compile_model, with_bundle_parameters
 from ..knee.names import ACL
-from ..knee.schema import KneeSpec, Provenance
+from ..knee.schema import KneeSpec, Posterior, Provenance
 from ..protocols.lachman import lachman
 from .fit import FitProblem, FitResult, fit
 from .inputs import LachmanTest, MriLengths, Patient
@@ -128,12 +128,13 @@ def _dynamic_check(knee: KneeModel, test: LachmanTest, fitted_mm: np.ndarray) ->
                         dynamic_mm=translations.tolist())
 
 
-def _with_provenance(spec: KneeSpec, generic: KneeSpec, digest: str, result: FitResult, label: str) -> KneeSpec:
+def _with_provenance(spec: KneeSpec, generic: KneeSpec, digest: str, result: FitResult, label: str,
+                     posterior: Posterior | None) -> KneeSpec:
     provenance = Provenance(
         acldss_version=version("acldss"), created=datetime.now(UTC).isoformat(timespec="seconds"),
         generic_model_hash=compile_model(generic).content_hash, inputs_hash=digest,
         solver=f"nlopt LN_BOBYQA, {len(result.starts)} starts, quasi-static Lachman",
-        objective_mm2=result.best.objective, rms_mm=result.rms_mm)
+        objective_mm2=result.best.objective, rms_mm=result.rms_mm, posterior=posterior)
     return spec.model_copy(update={"provenance": provenance, "name": f"{spec.name}; {label}"})
 
 
@@ -169,8 +170,10 @@ def calibrate(generic: KneeSpec, patient: Patient, injured: LachmanTest, contral
         twin_result.check_in_range()
         twin = twin_result.fitted_knee()
     digest = inputs_hash(patient, mri, injured, contralateral)
-    injured_spec = _with_provenance(fitted.spec, generic, digest, result, "calibrated, ACL-deficient")
-    twin_spec = _with_provenance(twin.spec, generic, digest, twin_result or result, "intact twin")
+    injured_spec = _with_provenance(fitted.spec, generic, digest, result, "calibrated, ACL-deficient", result.posterior())
+    # a twin without its own fit (the personalised generic knee) has no posterior of its own
+    twin_spec = _with_provenance(twin.spec, generic, digest, twin_result or result, "intact twin",
+                                 twin_result.posterior() if twin_result is not None else None)
     if progress is not None:
         progress(1.0, "calibration done")
     return Calibration(injured_spec, twin_spec, result, twin_result, check)

@@ -35,6 +35,7 @@ import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import nlopt
 import numpy as np
@@ -42,6 +43,7 @@ from scipy.stats import qmc
 
 from ..knee.equilibrium import ConvergenceError
 from ..knee.model import KneeModel, with_bundle_parameters
+from ..knee.schema import Posterior
 from ..parallel import Cancelled, process_context
 from ..protocols.lachman import anterior_translation_mm, lachman_poses
 
@@ -258,6 +260,22 @@ class FitResult:
 
     def standard_deviations(self) -> np.ndarray:
         """Per search coordinate: the Laplace posterior's standard deviation (0-1 units)."""
+        return np.sqrt(np.diag(self.covariance))
+
+    def posterior(self) -> Posterior:
+        """The Laplace posterior in the model file's terms: over (ln stiffness, reference
+        strain), whose search coordinates are linear in them."""
+        n = len(self.problem.bundles)
+        low, high = STIFFNESS_FACTORS
+        scale = np.concatenate([np.full(n, np.log(high / low)), np.full(n, STRAIN_RANGE[1] - STRAIN_RANGE[0])])
+        names = [f"{b}.stiffness_n" for b in self.problem.bundles] + [f"{b}.reference_strain" for b in self.problem.bundles]
+        return Posterior(method="Laplace at the optimum (eq. 3.7 with the prior; 0.3 mm measurement noise)",
+                         parameters=names, covariance=(scale[:, None] * self.covariance * scale[None, :]).tolist())
+
+    @cached_property
+    def covariance(self) -> np.ndarray:
+        """The Laplace posterior's covariance over the search coordinates (0-1 units): the
+        inverse of the misfit's Gauss-Newton Hessian plus the prior's."""
         p, u = self.problem, self.best.u
         simulator = CurveSimulator(p)
         simulator(u)
@@ -269,7 +287,7 @@ class FitResult:
             curve = simulator(shifted)
             jacobian[:, j] = 0.0 if curve is None else (curve - self.fitted_mm) / step
         hessian = jacobian.T @ jacobian / NOISE_MM ** 2 + np.eye(p.n_parameters) / PRIOR_SD ** 2
-        return np.sqrt(np.diag(np.linalg.inv(hessian)))
+        return np.linalg.inv(hessian)
 
     def unidentifiable(self) -> list[str]:
         p = self.problem

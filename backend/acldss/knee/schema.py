@@ -263,6 +263,23 @@ class Gravity(SpecPart):
     vector_m_per_s2: Vec3 = Field(description="gravity in the femur frame")
 
 
+class Posterior(SpecPart):
+    """What the calibration leaves uncertain: a Gaussian over the fitted bundles'
+    (ln stiffness, reference strain), in ``parameters``' order (``"aPCL.stiffness_n"``,
+    ..., then the reference strains), about the model's own values."""
+
+    method: str = Field(description="how it was obtained, e.g. Laplace at the optimum")
+    parameters: list[str]
+    covariance: list[list[float]] = Field(description="of ln(stiffness / N) and reference strain")
+
+    @model_validator(mode="after")
+    def _square(self):
+        n = len(self.parameters)
+        if len(self.covariance) != n or any(len(row) != n for row in self.covariance):
+            raise ValueError(f"covariance: must be {n} x {n}, one row and column per parameter")
+        return self
+
+
 class Provenance(SpecPart):
     """Where a calibrated model came from: enough to reproduce it."""
 
@@ -273,6 +290,7 @@ class Provenance(SpecPart):
     solver: str
     objective_mm2: float = Field(description="eq. 3.7 at the optimum")
     rms_mm: float
+    posterior: Posterior | None = None
 
 
 class KneeSpec(SpecPart):

@@ -76,6 +76,10 @@ class CandidateResult(Assessment):
     pareto: bool
     why: str
     curves: Curves
+    # with the plan's uncertainty only (planning.uncertainty)
+    p_best: float | None = None  # the fraction of posterior samples in which it ranks first
+    rank_interval: list[int] | None = None  # [5th, 95th] percentile of its rank
+    laxity_interval_mm: list[float] | None = None  # the same of its 134 N difference from intact
 
     @model_validator(mode="before")
     @classmethod
@@ -118,6 +122,13 @@ class DeficientResult(Assessment):
     curves: Curves
 
 
+class Uncertainty(BaseModel):
+    samples: int
+    method: str
+    clearly_best: bool  # the top candidate ranks first in at least half the samples
+    summary: str  # one sentence a surgeon reads
+
+
 class PlanResult(BaseModel):
     elapsed_s: float
     ranking_columns: list[str]  # the ligaments every candidate has: the ranking's sum
@@ -128,6 +139,7 @@ class PlanResult(BaseModel):
     failed: list[FailedCandidate]
     knees: dict[str, str]  # "injured", "intact": model files (TOML), so a plan is enough to show it
     models: dict[str, str] | None = None  # content hashes, where the service stored the knees
+    uncertainty: Uncertainty | None = None  # planned over posterior samples (planning.uncertainty)
 
     def entry(self, candidate_id: str) -> CandidateResult:
         for e in self.candidates:

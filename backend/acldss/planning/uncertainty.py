@@ -1,0 +1,81 @@
+"""The recommendation under the calibration's uncertainty: the plan repeated on knees drawn
+from the calibrated knee's posterior (its model file's ``provenance.posterior``), and per
+candidate how often it ranks first, the spread of its rank and of its laxity.
+
+Each sample draws the injured knee's fitted bundle parameters, and, where the intact twin
+was fitted too (a contralateral test), the twin's ACL from its own posterior; a twin
+without a posterior (the personalised generic knee) is the same in every sample.  A
+candidate that cannot be simulated in a sample ranks last there and has no laxity.
+Percentiles are the 5th and 95th over the samples.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..knee.model import KneeModel, with_bundle_parameters
+from ..knee.schema import MAX_REFERENCE_STRAIN
+from ..parallel import Cancelled
+from . import plan
+from .candidates import PlanOptions
+from .result import PlanResult, Uncertainty
+
+INTERVAL_PERCENTILES = (5.0, 95.0)
+CLEARLY_BEST = 0.5  # below this top p_best, no candidate is clearly best
+
+
+def sample_knee(model: KneeModel, rng: np.random.Generator) -> KneeModel:
+    """A knee drawn from ``model``'s posterior (itself where it has none)."""
+    provenance = model.spec.provenance
+    if provenance is None or provenance.posterior is None:
+        return model
+    posterior = provenance.posterior
+    names = [p.split(".")[0] for p in posterior.parameters[: len(posterior.parameters) // 2]]
+    index = [model.bundles.names.index(n) for n in names]
+    mean = np.concatenate([np.log(model.bundles.stiffness[index]), model.reference_strain[index]])
+    draw = rng.multivariate_normal(mean, np.asarray(posterior.covariance), method="cholesky")
+    n = len(names)
+    strain = np.clip(draw[n:], -MAX_REFERENCE_STRAIN, MAX_REFERENCE_STRAIN)
+    return with_bundle_parameters(model, names, np.exp(draw[:n]), strain)
+
+
+def plan_under_uncertainty(injured: KneeModel, intact: KneeModel, options: PlanOptions | None = None,
+                           samples: int = 32, seed: int = 0, workers: int | None = None, progress=None,
+                           cancel=None) -> PlanResult:
+    """The plan on the calibrated knees, each candidate with ``p_best``, ``rank_interval``
+    and ``laxity_interval_mm`` over ``samples`` posterior draws, and ``uncertainty``."""
+    if samples < 2:
+        raise ValueError("uncertainty: give at least 2 samples")
+    nominal = plan(injured, intact, options, workers)
+    rng = np.random.default_rng(seed)
+    ids = [c.id for c in nominal.candidates]
+    ranks = np.full((samples, len(ids)), len(ids), dtype=int)  # a candidate not simulated ranks last
+    laxity = np.full((samples, len(ids)), np.nan)
+    column = {cid: j for j, cid in enumerate(ids)}
+    for s in range(samples):
+        if cancel is not None and cancel():
+            raise Cancelled(f"cancelled with {samples - s} of {samples} samples unfinished")
+        drawn = plan(sample_knee(injured, rng), sample_knee(intact, rng), nominal.options, workers)
+        # ranked among the nominal plan's candidates, so that exactly one is first in each sample
+        for rank, e in enumerate((e for e in drawn.candidates if e.id in column), start=1):
+            ranks[s, column[e.id]] = rank
+            laxity[s, column[e.id]] = e.lachman.difference_from_intact_mm
+        if progress is not None:
+            progress((s + 1) / samples, f"{s + 1} of {samples} posterior samples planned")
+    low, high = INTERVAL_PERCENTILES
+    for j, e in enumerate(nominal.candidates):
+        e.p_best = float(np.mean(ranks[:, j] == 1))
+        e.rank_interval = [int(np.percentile(ranks[:, j], low)), int(np.ceil(np.percentile(ranks[:, j], high)))]
+        finite = laxity[np.isfinite(laxity[:, j]), j]
+        e.laxity_interval_mm = ([float(np.percentile(finite, low)), float(np.percentile(finite, high))]
+                                if finite.size else None)
+    top = max(nominal.candidates, key=lambda e: e.p_best)
+    clearly = top.p_best >= CLEARLY_BEST
+    method = ("posterior samples of the calibrated knee" + ("" if injured.spec.provenance and
+              injured.spec.provenance.posterior else " (it has no posterior: every sample is the same knee)"))
+    nominal.uncertainty = Uncertainty(
+        samples=samples, method=method, clearly_best=clearly,
+        summary=(f"{top.id} ranks first in {top.p_best * 100:.0f} % of {samples} knees drawn from the calibration's "
+                 "uncertainty" + ("." if clearly else "; no candidate is clearly best: read the ranking as a "
+                                  "shortlist, not a single answer.")))
+    return nominal
