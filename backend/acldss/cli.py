@@ -226,18 +226,16 @@ CANDIDATE_HEADER = f"{'candidate':28s} {'strain err':>10s} {'134 N diff':>10s} {
 
 
 def cmd_plan_what_if(args) -> int:
-    from .planning.explore import candidate, what_if
+    from .planning.explore import Position, what_if
 
     tibial = _offsets(args.tibial, 2, "tibial")
     femoral = _offsets(args.femoral, 3, "femoral") if args.femoral else [[0.0, 0.0, 0.0]]
     if len(femoral) not in (1, len(tibial)):
         raise ValueError("femoral: give one femoral position, or one per tibial position")
     femoral = femoral * len(tibial) if len(femoral) == 1 else femoral
-    tension = _tension(args)
-    candidates = [candidate(args.bundles, t, f, args.graft, tension, f"{args.bundles}-t[{t[0]:g},{t[1]:g}]"
-                            + (f"-f[{f[0]:g},{f[1]:g},{f[2]:g}]" if any(f) else "")) for t, f in zip(tibial, femoral,
-                                                                                                       strict=True)]
-    result = what_if(*_knees_of(args), candidates, args.flexion)
+    positions = [Position(bundles=args.bundles, tibial_offset_mm=t, femoral_offset_mm=f, graft=args.graft,
+                          tension=_tension(args)) for t, f in zip(tibial, femoral, strict=True)]
+    result = what_if(*_knees_of(args), [p.candidate() for p in positions], args.flexion)
     if args.json:
         print(result.model_dump_json())
         return 0
