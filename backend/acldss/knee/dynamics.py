@@ -63,7 +63,7 @@ class ForwardSimulation:
 
     model: KneeModel
     held: dict[int, float]  # coordinate index -> value (rad or m)
-    rtol: float = 1e-4
+    rtol: float = 1e-3  # 0.1 % of a reading: 5 um at 5 mm, far below an arthrometer's 0.3 mm noise
     atol: float = 1e-7  # m, rad, m/s, rad/s: 0.1 um on positions
 
     def __post_init__(self):

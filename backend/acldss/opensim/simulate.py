@@ -21,7 +21,7 @@ from ..knee.kinematics import COORDINATES, FLEXION
 from ..knee.model import KneeModel
 from ..protocols.lachman import ANTERIOR, anterior_translation_mm
 
-DEFAULT_ACCURACY = 1e-4  # OpenSim's integrator accuracy, matched to the engine's rtol
+DEFAULT_ACCURACY = 1e-3  # OpenSim's integrator accuracy, matched to the engine's rtol
 
 
 def _opensim():
