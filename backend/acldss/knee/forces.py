@@ -21,7 +21,7 @@ from .kinematics import FLEXION, Pose, frame, tibia_pose
 from .ligaments import EPS_L, spring_force, total_force
 from .model import KneeModel
 from .muscles import tendon_force
-from .paths import path_geometry, path_scratch, path_wrench
+from .paths import add_force_at, path_geometry, path_scratch, path_wrench
 
 
 @dataclass(frozen=True)
@@ -193,16 +193,10 @@ def _forces(q, v, moving, gravity, every_face, load_point, load_direction, load_
 def _add_point_force(R, point, direction, magnitude, force, moment):
     """Add ``magnitude`` times ``direction`` (femur frame), applied at the tibial ``point``
     (tibia frame), to the force and to the moment about the tibia origin."""
-    f0, f1, f2 = magnitude * direction[0], magnitude * direction[1], magnitude * direction[2]
-    a0 = R[0, 0] * point[0] + R[0, 1] * point[1] + R[0, 2] * point[2]
-    a1 = R[1, 0] * point[0] + R[1, 1] * point[1] + R[1, 2] * point[2]
-    a2 = R[2, 0] * point[0] + R[2, 1] * point[1] + R[2, 2] * point[2]
-    force[0] += f0
-    force[1] += f1
-    force[2] += f2
-    moment[0] += a1 * f2 - a2 * f1
-    moment[1] += a2 * f0 - a0 * f2
-    moment[2] += a0 * f1 - a1 * f0
+    add_force_at(R[0, 0] * point[0] + R[0, 1] * point[1] + R[0, 2] * point[2],
+                 R[1, 0] * point[0] + R[1, 1] * point[1] + R[1, 2] * point[2],
+                 R[2, 0] * point[0] + R[2, 1] * point[1] + R[2, 2] * point[2],
+                 magnitude * direction[0], magnitude * direction[1], magnitude * direction[2], force, moment)
 
 
 def potential_energy(model: KneeModel, q) -> np.ndarray:

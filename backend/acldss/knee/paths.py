@@ -222,6 +222,18 @@ def path_geometry(R, p, lin, omega, moving, flexion, flexion_rate, femur_points,
 
 
 @njit(cache=True)
+def add_force_at(a0, a1, a2, f0, f1, f2, force, moment):
+    """Add the force (f0, f1, f2), applied at the arm (a0, a1, a2) from the tibia origin, to
+    ``force`` and to ``moment`` about that origin."""
+    force[0] += f0
+    force[1] += f1
+    force[2] += f2
+    moment[0] += a1 * f2 - a2 * f1
+    moment[1] += a2 * f0 - a0 * f2
+    moment[2] += a0 * f1 - a1 * f0
+
+
+@njit(cache=True)
 def path_wrench(p, n_femur, n_tibia, seg_start, seg_end, owner, x, unit, tension, dpos, force, moment):
     """Add to ``force`` and ``moment`` (about the tibia origin) the pull of element tensions
     on the tibia; return the generalised flexion force they exert through the patella."""
@@ -233,13 +245,7 @@ def path_wrench(p, n_femur, n_tibia, seg_start, seg_end, owner, x, unit, tension
         for point, sign in ((seg_start[s], 1.0), (seg_end[s], -1.0)):
             f0, f1, f2 = sign * u0, sign * u1, sign * u2
             if n_femur <= point < patella:
-                a0, a1, a2 = x[point, 0] - p[0], x[point, 1] - p[1], x[point, 2] - p[2]
-                force[0] += f0
-                force[1] += f1
-                force[2] += f2
-                moment[0] += a1 * f2 - a2 * f1
-                moment[1] += a2 * f0 - a0 * f2
-                moment[2] += a0 * f1 - a1 * f0
+                add_force_at(x[point, 0] - p[0], x[point, 1] - p[1], x[point, 2] - p[2], f0, f1, f2, force, moment)
             elif point == patella:
                 flexion_force += f0 * dpos[0] + f1 * dpos[1] + f2 * dpos[2]
     return flexion_force
