@@ -247,7 +247,13 @@ def test_an_api_key_works_like_a_login(service, clinician):
 
 def test_a_report_batch_spreads_over_the_queue(clinician):
     good = {**{k: v for k, v in PATIENT.items()}, "lachman_tests": [INJURED]}
-    patients = [{**good, "code": "B-1"}, {**good, "code": "B-2", "height_m": 0.2}, {**good, "code": "B-3"}]
+    invalid = [{**good, "code": "B-1"}, {**good, "code": "B-2", "height_m": 0.2}]
+    refused = clinician.post("/api/v1/reports/batch", json={"patients": invalid})
+    assert refused.status_code == 422  # validated like one patient, before any job
+    assert refused.json()["detail"][0]["loc"] == ["body", "patients", 1, "height_m"]
+    torn = {**INJURED, "points": [{"force_n": f, "anterior_translation_mm": x}
+                                  for f, x in ((0, 0.0), (30, 38.0), (67, 39.0), (134, 40.0))]}
+    patients = [{**good, "code": "B-1"}, {**good, "code": "B-2", "lachman_tests": [torn]}, {**good, "code": "B-3"}]
     started = clinician.post("/api/v1/reports/batch", json={"patients": patients, "starts": 2,
                                                             "options": SMALL_PLAN["options"]})
     assert started.status_code == 202
@@ -260,7 +266,7 @@ def test_a_report_batch_spreads_over_the_queue(clinician):
     assert batch["done"]
     rows = {r["code"]: r for r in batch["rows"]}
     assert rows["B-1"]["status"] == rows["B-3"]["status"] == "ok"
-    assert rows["B-2"]["status"] == "error" and "height_m" in rows["B-2"]["error"]
+    assert rows["B-2"]["status"] == "error" and "laxity" in rows["B-2"]["error"]  # the knee cannot be fitted
     assert clinician.get(rows["B-1"]["pdf_url"]).content[:4] == b"%PDF"
     summary = clinician.get(batch["summary_csv_url"]).text.splitlines()
     assert summary[0].startswith("code,recommended_candidate") and len(summary) == 4

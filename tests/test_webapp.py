@@ -1,6 +1,7 @@
 """The clinician web app in a real headless Chromium against a started server with a worker:
 the whole flow from log-in to plan result, a validation message, the plots' data."""
 
+import time
 from pathlib import Path
 
 import pytest
@@ -28,6 +29,8 @@ def page(service):
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1024, "height": 768})
+        page.csp_violations = []  # the app's and the viewer frame's: the policies must let both work
+        page.on("console", lambda m: "Content Security Policy" in m.text and page.csp_violations.append(m.text))
         yield page
         browser.close()
 
@@ -40,6 +43,15 @@ def api(page, path):
 
 def plot_data(page, element_id):
     return page.evaluate("(id) => document.getElementById(id).data.map(t => ({x: t.x, y: t.y, z: t.z}))", element_id)
+
+
+def until(page, expression: str, timeout_s: float = 30) -> None:
+    """Polls ``expression`` from here: Playwright's wait_for_function evaluates it with eval in
+    the page, which the web app's Content-Security-Policy (rightly) forbids."""
+    deadline = time.monotonic() + timeout_s
+    while not page.evaluate(expression):
+        assert time.monotonic() < deadline, f"never true: {expression}"
+        page.wait_for_timeout(100)
 
 
 def shot(page, name):
@@ -63,7 +75,7 @@ def test_from_log_in_to_plan_result(service, page):
     page.fill("#patient-height_m", "17.5")  # centimetres and metres mixed up
     page.fill("#patient-mass_kg", "74")
     page.click("#patient-form button[type=submit]")
-    page.wait_for_function("document.getElementById('patient-height_m-error').textContent.length > 0")
+    until(page, "document.getElementById('patient-height_m-error').textContent.length > 0")
     assert "less than" in page.text_content("#patient-height_m-error")
     shot(page, "patient-form-error")
     page.fill("#patient-height_m", "1.75")
@@ -128,16 +140,17 @@ def test_from_log_in_to_plan_result(service, page):
     assert page.get_attribute("#viewer-box iframe", "src").startswith("/viewer/")
     page.wait_for_timeout(3000)
     shot(page, "plan-viewer")
+    assert not page.csp_violations
 
 
 def test_patient_search_by_code(service, page):
     page.goto(f"{service.url}/#/patients")
     page.wait_for_selector("#patient-table")
     page.fill("#patient-search", "NOPE")
-    page.wait_for_function("document.querySelectorAll('#patient-table tbody tr').length === 0")
+    until(page, "document.querySelectorAll('#patient-table tbody tr').length === 0")
     assert page.query_selector_all("#patient-table tbody tr") == []
     page.fill("#patient-search", "WEB")
-    page.wait_for_function("document.querySelectorAll('#patient-table tbody tr').length === 1")
+    until(page, "document.querySelectorAll('#patient-table tbody tr').length === 1")
     rows = page.query_selector_all("#patient-table tbody tr")
     assert len(rows) == 1 and "WEB" in rows[0].text_content()
     shot(page, "patients")

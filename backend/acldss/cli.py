@@ -275,13 +275,13 @@ def cmd_migrate(args) -> int:
 
 
 def cmd_user_create(args) -> int:
-    from .db.accounts import UsernameTaken, create_user
+    from .db.accounts import UsernameTaken, create_user, password_problem
     from .db.migrate import upgrade
     from .db.session import new_session
 
     password = sys.stdin.readline().rstrip("\n")
-    if len(password) < 8:
-        print("error: password: give at least 8 characters on standard input", file=sys.stderr)
+    if (problem := password_problem(password)) is not None:  # before the migrations: nothing to undo
+        print(f"error: password: {problem} (read from standard input)", file=sys.stderr)
         return 2
     upgrade()
     try:

@@ -7,6 +7,12 @@ ACLDSS_SECRET_KEY     salt for token hashes (default: generated once into the da
 ACLDSS_HOST, ACLDSS_PORT, ACLDSS_VIEWER_PORT
 ACLDSS_LEASE_SECONDS  how long a worker owns a running job between renewals (default 60)
 ACLDSS_TOKEN_HOURS    lifetime of a login token (default 12)
+ACLDSS_API_KEY_DAYS   lifetime of an API key (default 90)
+ACLDSS_LOGIN_WINDOW_S, ACLDSS_LOGIN_USER_FAILURES, ACLDSS_LOGIN_ADDRESS_ATTEMPTS
+                      log-in rate limits: per username, failed attempts (default 10), and per client
+                      address, all attempts (default 100), within the window (default 900 s); 429 beyond
+ACLDSS_HASH_CONCURRENCY password hashes computed at once per process (default 2; argon2 takes 64 MiB each)
+ACLDSS_MAX_BODY_BYTES largest request body the API reads (default 4 MiB); larger ones get 413
 """
 
 from __future__ import annotations
@@ -29,6 +35,12 @@ class Settings:
     viewer_port: int
     lease_seconds: float
     token_hours: float
+    api_key_days: float
+    login_window_s: float
+    login_user_failures: int
+    login_address_attempts: int
+    hash_concurrency: int
+    max_body_bytes: int  # a 1,000-patient batch of typical tests is about 1.5 MB
     job_processes: int  # processes one job's engine work may use (huey's process workers may not fork)
 
 
@@ -55,5 +67,11 @@ def settings() -> Settings:
         viewer_port=int(env.get("ACLDSS_VIEWER_PORT", "8080")),
         lease_seconds=float(env.get("ACLDSS_LEASE_SECONDS", "60")),
         token_hours=float(env.get("ACLDSS_TOKEN_HOURS", "12")),
+        api_key_days=float(env.get("ACLDSS_API_KEY_DAYS", "90")),
+        login_window_s=float(env.get("ACLDSS_LOGIN_WINDOW_S", "900")),
+        login_user_failures=int(env.get("ACLDSS_LOGIN_USER_FAILURES", "10")),
+        login_address_attempts=int(env.get("ACLDSS_LOGIN_ADDRESS_ATTEMPTS", "100")),
+        hash_concurrency=int(env.get("ACLDSS_HASH_CONCURRENCY", "2")),
+        max_body_bytes=int(env.get("ACLDSS_MAX_BODY_BYTES", str(4 * 2**20))),
         job_processes=int(env.get("ACLDSS_JOB_PROCESSES", "1")),
     )

@@ -4,7 +4,13 @@
 export const token = () => sessionStorage.getItem("token");
 export const setToken = (value) => sessionStorage.setItem("token", value);
 
-export function logout() { sessionStorage.removeItem("token"); location.hash = "#/login"; }
+// ends the session here and on the server (the token is revoked, not merely forgotten)
+export function logout() {
+  const bearer = token();
+  if (bearer) fetch("/api/v1/auth/logout", { method: "POST", headers: { Authorization: `Bearer ${bearer}` }, keepalive: true });
+  sessionStorage.removeItem("token");
+  location.hash = "#/login";
+}
 
 export async function call(method, path, body, { form = false, headers = {} } = {}) {
   const bearer = token();

@@ -3,24 +3,45 @@
 from __future__ import annotations
 
 import logging
+import math
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, Request, status
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from sqlalchemy import text
 from sqlalchemy.exc import DBAPIError, OperationalError
 
+from ..config import settings
+from ..db.accounts import HashingBusy
 from ..db.session import engine
 from ..jobs.queue import reachable
 from .frontend import mount as mount_frontend
+from .middleware import BodyLimit, SecurityHeaders
+from .openapi import document_common_errors
 from .routers import auth, jobs, models, patients, reports, viewer, whatif
 from .schemas import Health, Readiness
 
 log = logging.getLogger("acldss.api")
 
 
+def json_safe(value):
+    """``value`` with every NaN or Infinity as its text: a refused input is echoed in the
+    422's detail, and JSON has no such numbers."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value
+
+
 def create_app() -> FastAPI:
     app = FastAPI(title="acldss", version="0.1.0",
                   description="ACL reconstruction decision support: patients, calibration, planning.")
+    app.add_middleware(BodyLimit, limit=settings().max_body_bytes)
+    app.add_middleware(SecurityHeaders)  # outside BodyLimit: its 413s carry them too
     for router in (auth.router, patients.router, jobs.router, models.router, reports.router, viewer.router,
                    whatif.router):
         app.include_router(router)
@@ -32,6 +53,15 @@ def create_app() -> FastAPI:
         log.warning("database unavailable: %s", type(exc.orig).__name__ if exc.orig else type(exc).__name__)
         return JSONResponse({"detail": "the database is unavailable; try again shortly"}, status_code=503,
                             headers={"Retry-After": "5"})
+
+    @app.exception_handler(HashingBusy)
+    async def hashing_busy(request: Request, exc: HashingBusy):
+        return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": "5"})
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid_input(request: Request, exc: RequestValidationError):
+        return JSONResponse({"detail": json_safe(jsonable_encoder(exc.errors()))},
+                            status_code=status.HTTP_422_UNPROCESSABLE_ENTITY)
 
     @app.get("/healthz", tags=["health"], response_model=Health)
     async def healthz():
@@ -49,5 +79,6 @@ def create_app() -> FastAPI:
         ready = Readiness(database=database, queue=reachable())
         return JSONResponse(ready.model_dump(), status_code=200 if ready.status == "ready" else 503)
 
+    document_common_errors(app)
     mount_frontend(app)  # last: it serves / and everything no route above claims
     return app

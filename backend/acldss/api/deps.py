@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import AsyncIterator
 from typing import Annotated
 
-from fastapi import Depends, Header, HTTPException, status
+from fastapi import Depends, Header, HTTPException, Query, status
 from fastapi.security import OAuth2PasswordBearer
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -30,36 +29,38 @@ async def db() -> AsyncIterator[Session]:
         session.close()
 
 
-# token hash -> (user, token expiry, when cached): saves the two lookups per request; a
-# deleted user or token stops working within TOKEN_CACHE_S
-TOKEN_CACHE_S = 30.0
-_tokens: dict[str, tuple[User, object, float]] = {}
+LAST_USED_EVERY_S = 60  # a token's last use is recorded to the minute: one write a minute, not one a request
 
 
-async def current_user(token: str | None = Depends(oauth2), session: Session = Depends(db)) -> User:
+async def credential(token: str | None = Depends(oauth2), session: Session = Depends(db)) -> tuple[User, Token]:
+    """The user and the token presented, looked up on every request (one indexed join, no
+    cache), so that a logout, a deleted key or a disabled user is refused at once by every
+    API process."""
     unauthorized = HTTPException(status.HTTP_401_UNAUTHORIZED, "not logged in: send a bearer token",
                                  headers={"WWW-Authenticate": "Bearer"})
     if not token:
         raise unauthorized
-    digest = token_hash(token)
-    cached = _tokens.get(digest)
-    if cached is None or time.monotonic() - cached[2] > TOKEN_CACHE_S:
-        row = session.scalar(select(Token).where(Token.token_hash == digest,
-                                                 Token.kind.in_((TokenKind.SESSION, TokenKind.API_KEY))))
-        user = None if row is None else session.get(User, row.user_id)
-        if user is None:
-            raise unauthorized
-        session.expunge(user)
-        cached = _tokens[digest] = (user, as_utc(row.expires_at), time.monotonic())
-    user, expires_at, _ = cached
-    if expires_at is not None and expires_at < now():
-        _tokens.pop(digest, None)
+    found = session.execute(select(User, Token).join(Token, Token.user_id == User.id)
+                            .where(Token.token_hash == token_hash(token),
+                                   Token.kind.in_((TokenKind.SESSION, TokenKind.API_KEY)))).first()
+    if found is None:
         raise unauthorized
-    return user
+    user, row = found
+    moment = now()
+    if user.disabled or (row.expires_at is not None and as_utc(row.expires_at) < moment):
+        raise unauthorized
+    if row.last_used_at is None or (moment - as_utc(row.last_used_at)).total_seconds() > LAST_USED_EVERY_S:
+        row.last_used_at = moment
+    return user, row
+
+
+async def current_user(found: tuple[User, Token] = Depends(credential)) -> User:
+    return found[0]
 
 
 SessionDep = Annotated[Session, Depends(db)]
 CurrentUser = Annotated[User, Depends(current_user)]
+Presented = Annotated[tuple[User, Token], Depends(credential)]
 
 
 async def admin(user: CurrentUser) -> User:
@@ -76,17 +77,22 @@ def audit(session: Session, user: User, action: str, resource: str, resource_id=
 def owned_patient(session: Session, user: User, patient_id: int) -> Patient:
     """The patient if this user may see it; 404 otherwise, so that another clinician's
     patients do not even show that they exist."""
-    patient = session.get(Patient, patient_id)
+    patient = session.get(Patient, patient_id) if in_range(patient_id) else None
     if patient is None or (user.role != Role.ADMIN and patient.owner_id != user.id):
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no patient {patient_id}")
     return patient
 
 
-async def paging(offset: int = 0, limit: int = 50) -> tuple[int, int]:
-    if offset < 0 or not 1 <= limit <= 500:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY,
-                            [{"loc": ["query", "limit" if offset >= 0 else "offset"],
-                              "msg": "offset must be >= 0 and limit 1-500", "type": "value_error"}])
+MAX_ID = 2**63 - 1  # the databases' BIGINT: a larger id matches no row (and overflows SQLite's driver)
+
+
+def in_range(row_id: int) -> bool:
+    """Whether an id from a path can name a row; beyond it the answer is 404, never a 500."""
+    return 0 < row_id <= MAX_ID
+
+
+async def paging(offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
+                 limit: Annotated[int, Query(ge=1, le=500)] = 50) -> tuple[int, int]:
     return offset, limit
 
 

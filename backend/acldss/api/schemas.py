@@ -3,18 +3,44 @@ are the engine's own schemas (``calibration.inputs``, ``planning.candidates``)."
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Annotated, Generic, Literal, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, computed_field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, computed_field, field_validator, model_validator
 
-from ..calibration.inputs import LachmanTest
-from ..db.models import JobKind, JobStatus, Role
+from ..calibration.inputs import LachmanTest, MriLengths, PatientIn
+from ..db.accounts import MIN_PASSWORD_LENGTH, password_problem
+from ..db.models import JobKind, JobStatus, Role, as_utc
 from ..planning.candidates import PlanOptions
 from ..protocols.lachman import DEFAULT_FORCES_N
 from ..reports.batch import ReportRow
 
 T = TypeVar("T")
+
+
+def _in_utc(moment: datetime) -> datetime:
+    """SQLite hands back naive moments (written in UTC), PostgreSQL its session's zone."""
+    return as_utc(moment).astimezone(UTC)
+
+
+# every moment the API sends is in UTC with its offset (RFC 3339)
+Moment = Annotated[datetime, AfterValidator(_in_utc)]
+
+ERRORS = {401: "not logged in, or the token is unknown, expired or revoked, or its user disabled",
+          403: "forbidden: only an admin may do this, or the current password is wrong",
+          404: "no such resource, or not yours (so its existence does not leak)",
+          409: "the request conflicts with the resource's state", 413: "the request body is too large",
+          429: "too many attempts: wait the Retry-After header's seconds",
+          503: "the database is unavailable: retry after the Retry-After header's seconds"}
+
+
+class ErrorOut(BaseModel):
+    detail: str | list[dict]
+
+
+def errors(*codes: int) -> dict:
+    """OpenAPI ``responses`` for the error codes a route can answer, with their shape."""
+    return {code: {"model": ErrorOut, "description": ERRORS[code]} for code in codes}
 
 
 class Health(BaseModel):
@@ -39,8 +65,8 @@ class PatientOut(BaseModel):
     height_m: float
     mass_kg: float
     injured_side: str
-    created_at: datetime
-    updated_at: datetime
+    created_at: Moment
+    updated_at: Moment
 
 
 class LachmanTestOut(LachmanTest):
@@ -70,8 +96,8 @@ class JobOut(BaseModel):
     error: str | None
     result_url: str | None
     patient_id: int | None
-    created_at: datetime
-    finished_at: datetime | None
+    created_at: Moment
+    finished_at: Moment | None
 
 
 class JobListItem(BaseModel):
@@ -79,8 +105,8 @@ class JobListItem(BaseModel):
 
     job_id: str
     status: JobStatus
-    created_at: datetime
-    finished_at: datetime | None
+    created_at: Moment
+    finished_at: Moment | None
     result_url: str | None
 
 
@@ -89,7 +115,7 @@ class ModelOut(BaseModel):
     kind: str  # generic, calibrated, intact_twin
     patient_id: int | None
     job_id: str | None = None
-    created_at: datetime | None = None
+    created_at: Moment | None = None
     url: str
 
 
@@ -115,7 +141,7 @@ class BatchOut(BaseModel):
 class CalibrationRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
     starts: Annotated[int, Field(ge=1, le=64)] = 8
-    seed: Annotated[int, Field(ge=0)] = 0
+    seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0  # numpy's seed range
 
 
 class PlanRequest(BaseModel):
@@ -125,17 +151,27 @@ class PlanRequest(BaseModel):
 
 
 class LachmanRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     flexion_deg: Annotated[float, Field(ge=0.0, le=120.0)] = 25.0
     forces_n: Annotated[list[Annotated[float, Field(ge=0.0, le=500.0)]], Field(min_length=1, max_length=20)] = list(
         DEFAULT_FORCES_N)
     model: Literal["calibrated", "intact_twin", "generic"] = "calibrated"
 
 
+Password = Annotated[str, Field(min_length=MIN_PASSWORD_LENGTH, max_length=256,
+                                description="at least 12 characters, and not one of the most common passwords")]
+
+
+def _usable(password: str) -> str:
+    if (problem := password_problem(password)) is not None:
+        raise ValueError(problem)
+    return password
+
+
 class UserIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     username: Annotated[str, Field(min_length=3, max_length=64, pattern=r"^[A-Za-z0-9._-]+$")]
-    password: Annotated[str, Field(min_length=8, max_length=256)]
+    password: Annotated[Password, AfterValidator(_usable)]
     role: Role = Role.CLINICIAN
 
 
@@ -143,6 +179,20 @@ class UserOut(BaseModel):
     id: int
     username: str
     role: Role
+    disabled: bool
+
+
+class UserPatch(BaseModel):
+    """What an admin changes about a user: disabling refuses every token of theirs at once."""
+
+    model_config = ConfigDict(extra="forbid")
+    disabled: bool
+
+
+class PasswordChange(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    current_password: Annotated[str, Field(max_length=256)]
+    new_password: Annotated[Password, AfterValidator(_usable)]
 
 
 class TokenOut(BaseModel):
@@ -155,11 +205,55 @@ class ApiKeyIn(BaseModel):
     name: Annotated[str, Field(min_length=1, max_length=64)]
 
 
+class ApiKeyOut(BaseModel):
+    """An API key as listed: never the key itself, which is shown once when made."""
+
+    id: int
+    name: str | None
+    created_at: Moment
+    last_used_at: Moment | None
+    expires_at: Moment | None
+
+
+class ApiKeyCreated(TokenOut):
+    id: int
+    name: str
+    expires_at: Moment
+
+
+class PatientRecord(PatientIn):
+    """One patient of a batch, as in a batch folder's JSON file: the patient's fields (the
+    same schema as ``POST /patients``), ``mri`` and ``lachman_tests``."""
+
+    mri: MriLengths | None = None
+    lachman_tests: Annotated[list[LachmanTest], Field(min_length=1, max_length=10)]
+
+    @field_validator("lachman_tests")
+    @classmethod
+    def _has_injured(cls, tests):
+        if not any(t.knee == "injured" for t in tests):
+            raise ValueError("no test of the injured knee: the calibration needs one")
+        return tests
+
+
+# simulations one batch may ask for, patients x candidates per plan: 20,000 is ten full
+# 2,000-candidate plans or 277 patients of the default sweep (72), a day's work for a few
+# workers; a larger study is several batches, so no one request holds the queue for days
+MAX_BATCH_CANDIDATES = 20_000
+
+
 class ReportBatchRequest(BaseModel):
-    """Patients as in a batch folder's JSON files: the patient's fields, ``mri`` and
-    ``lachman_tests``.  Each one becomes its own job, so more workers finish sooner."""
+    """Patients, each of which becomes its own job (so more workers finish sooner), all
+    planned with the same options; patients x candidates at most 20,000."""
 
     model_config = ConfigDict(extra="forbid")
-    patients: Annotated[list[dict], Field(min_length=1, max_length=1000)]
+    patients: Annotated[list[PatientRecord], Field(min_length=1, max_length=1000)]
     starts: Annotated[int, Field(ge=1, le=64)] = 8
     options: PlanOptions = Field(default_factory=PlanOptions)
+
+    @model_validator(mode="after")
+    def _bounded(self):
+        if (total := len(self.patients) * self.options.count()) > MAX_BATCH_CANDIDATES:
+            raise ValueError(f"patients x candidates: {len(self.patients)} x {self.options.count()} = {total} "
+                             f"simulations; at most {MAX_BATCH_CANDIDATES} in one batch")
+        return self

@@ -22,13 +22,22 @@ CSV_COLUMNS = ("force_n", "anterior_translation_mm")
 # maximum: wide enough for any patient, narrow enough to catch centimetres typed as mm.
 MRI_LIMITS_MM = {"acl_length_mm": (11.5, 82.0), "pcl_length_mm": (16.0, 76.0),
                  "mcl_length_mm": (30.0, 254.0), "lcl_length_mm": (25.0, 120.0)}
+MAX_POINTS = 50  # a manual test has 3-10 readings; 50 is any instrument's log, not an attack's
+MAX_FORCE_N = 500.0  # far above any arthrometer (KT-1000: 134 N by hand)
+MAX_TRANSLATION_MM = 40.0  # beyond any knee, intact or torn
 
 
-class Patient(ClosedModel):
+class FiniteInput(ClosedModel):
+    """Closed, and NaN or Infinity refused in every float, naming the field."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class Patient(FiniteInput):
     """The body size and side the model is personalised to.  ``side`` is the injured knee;
     the API calls it ``injured_side``, and either name is accepted."""
 
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, populate_by_name=True)
 
     height_m: Annotated[float, Field(gt=1.0, lt=2.5, description="standing height")]
     mass_kg: Annotated[float, Field(gt=20.0, lt=300.0)]
@@ -47,7 +56,7 @@ class PatientIn(Patient):
     birth_year: Annotated[int, Field(ge=1900, le=2100)]
 
 
-class MriLengths(ClosedModel):
+class MriLengths(FiniteInput):
     acl_length_mm: float | None = None
     pcl_length_mm: float | None = None
     mcl_length_mm: float | None = None
@@ -63,17 +72,17 @@ class MriLengths(ClosedModel):
         return self
 
 
-class LachmanPoint(ClosedModel):
-    force_n: Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-    anterior_translation_mm: Annotated[float, Field(ge=0.0, le=40.0, allow_inf_nan=False)]
+class LachmanPoint(FiniteInput):
+    force_n: Annotated[float, Field(ge=0.0, le=MAX_FORCE_N)]
+    anterior_translation_mm: Annotated[float, Field(ge=0.0, le=MAX_TRANSLATION_MM)]
 
 
-class LachmanTest(ClosedModel):
+class LachmanTest(FiniteInput):
     device: Literal["KT-1000", "KT-2000", "Rolimeter", "other", "unspecified"] = "unspecified"
-    flexion_deg: Annotated[float, Field(ge=0.0, le=120.0, allow_inf_nan=False)] = 25.0
+    flexion_deg: Annotated[float, Field(ge=0.0, le=120.0)] = 25.0
     knee: Literal["injured", "contralateral"] = "injured"
     date: Date | None = None
-    points: list[LachmanPoint] = Field(min_length=3)
+    points: list[LachmanPoint] = Field(min_length=3, max_length=MAX_POINTS)
 
     @field_validator("points")
     @classmethod

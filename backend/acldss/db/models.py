@@ -6,7 +6,7 @@ from __future__ import annotations
 from datetime import UTC, date, datetime
 from enum import StrEnum
 
-from sqlalchemy import JSON, Date, DateTime, Float, ForeignKey, Integer, String, Text, UniqueConstraint
+from sqlalchemy import JSON, Date, DateTime, Float, ForeignKey, Integer, String, Text, UniqueConstraint, false
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 
@@ -32,7 +32,7 @@ class Role(StrEnum):
 
 class TokenKind(StrEnum):
     SESSION = "session"  # a log-in; expires
-    API_KEY = "api_key"  # for scripts; until revoked
+    API_KEY = "api_key"  # for scripts; until revoked or expired (ACLDSS_API_KEY_DAYS)
     VIEWER = "viewer"  # one plan's 3D viewer for 30 minutes; never an API credential
 
 
@@ -57,12 +57,13 @@ class User(Base):
     username: Mapped[str] = mapped_column(String(64), unique=True)
     password_hash: Mapped[str] = mapped_column(String(255))
     role: Mapped[str] = mapped_column(String(16))  # clinician | admin
+    disabled: Mapped[bool] = mapped_column(default=False, server_default=false())  # every token refused
     created_at: Mapped[datetime] = mapped_column(default=now)
 
 
 class Token(Base):
-    """A bearer credential: a login session (expires) or an API key (until revoked).
-    Only a hash of the token is stored."""
+    """A bearer credential: a login session or an API key, both expiring; revoking one
+    deletes its row.  Only a hash of the token is stored."""
 
     __tablename__ = "tokens"
     id: Mapped[int] = mapped_column(primary_key=True)
@@ -72,6 +73,7 @@ class Token(Base):
     name: Mapped[str | None] = mapped_column(String(64))
     expires_at: Mapped[datetime | None]
     created_at: Mapped[datetime] = mapped_column(default=now)
+    last_used_at: Mapped[datetime | None]  # to the minute (LAST_USED_EVERY_S): a write per minute, not per request
 
 
 class Patient(Base):
@@ -158,6 +160,18 @@ class Result(Base):
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), unique=True)
     data: Mapped[dict]
     created_at: Mapped[datetime] = mapped_column(default=now)
+
+
+class LoginAttempt(Base):
+    """A log-in attempt, kept for the rate limits' window: in the database, so that every
+    API process counts the same attempts.  ``failed`` until the password is verified."""
+
+    __tablename__ = "login_attempts"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    username: Mapped[str] = mapped_column(String(64), index=True)
+    address: Mapped[str] = mapped_column(String(64), index=True)
+    failed: Mapped[bool] = mapped_column(default=True)
+    at: Mapped[datetime] = mapped_column(default=now, index=True)
 
 
 class AuditEntry(Base):

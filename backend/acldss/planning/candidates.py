@@ -14,7 +14,7 @@ import json
 import math
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
 from ..knee.schema import ClosedModel
 
@@ -25,19 +25,29 @@ from ..knee.schema import ClosedModel
 GRAFT_STIFFNESS_N_PER_MM = {"bptb": 620.0, "hamstring": 780.0, "quadriceps": 463.0, "native": 240.0}
 NATIVE_ACL_STIFFNESS_N_PER_MM = 240.0  # reference-data.md section 6 (Woo et al. 1991)
 OCTAGON_APOTHEM_MM = 10.0
+# candidates one plan may expand to: 2,000 is 28 times the default sweep (72), minutes of
+# work on a worker and some 100 MB of stored result; more is a mistake or an attack
+MAX_CANDIDATES = 2000
 
-Offset2 = Annotated[list[float], Field(min_length=2, max_length=2)]
-Offset3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Millimetres = Annotated[float, Field(allow_inf_nan=False)]
+Offset2 = Annotated[list[Millimetres], Field(min_length=2, max_length=2)]
+Offset3 = Annotated[list[Millimetres], Field(min_length=3, max_length=3)]
 
 
-class Pretension(ClosedModel):
+class FiniteModel(ClosedModel):
+    """Closed, and NaN or Infinity refused in every float: no simulation takes them."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class Pretension(FiniteModel):
     """The graft pulled to ``pretension_n`` and fixed with the knee at ``fixation_flexion_deg``."""
 
     pretension_n: Annotated[float, Field(ge=0.0, le=400.0)]
     fixation_flexion_deg: Annotated[float, Field(ge=0.0, le=90.0)] = 30.0
 
 
-class RestingLength(ClosedModel):
+class RestingLength(FiniteModel):
     """The graft's zero-load length as a change (%) from that of the native bundle it
     replaces (Figure 3.4's resting-length variation); negative is tighter."""
 
@@ -63,19 +73,24 @@ Kind = Literal["single", "double", "am_augmentation"]
 ID_PREFIX = {"single": "sb", "double": "db", "am_augmentation": "am"}
 
 
-class PlanOptions(ClosedModel):
+class PlanOptions(FiniteModel):
+    """The sweep: every combination of the lists is a candidate, at most 2,000 of them."""
+
     bundles: list[Kind] = Field(
-        default_factory=lambda: ["single", "double"], min_length=1,
+        default_factory=lambda: ["single", "double"], min_length=1, max_length=MAX_CANDIDATES,
         description="single: one graft at the anteromedial attachments; double: two, at both bundles'; "
                     "am_augmentation: the anteromedial bundle replaced, the native posterolateral bundle kept")
     tibial_offsets_mm: list[Offset2] = Field(default_factory=octagon_offsets, min_length=1,
+                                             max_length=MAX_CANDIDATES,
                                              description="[anterior, lateral] from the native footprint")
     femoral_offsets_mm: list[Offset3] = Field(default_factory=lambda: [[0.0, 0.0, 0.0]], min_length=1,
+                                              max_length=MAX_CANDIDATES,
                                               description="[anterior, superior, lateral], femoral frame")
     tensions: list[Pretension | RestingLength] = Field(
-        default_factory=lambda: [Pretension(pretension_n=t) for t in (20.0, 40.0, 60.0, 90.0)], min_length=1)
+        default_factory=lambda: [Pretension(pretension_n=t) for t in (20.0, 40.0, 60.0, 90.0)], min_length=1,
+        max_length=MAX_CANDIDATES)
     grafts: list[Literal["bptb", "hamstring", "quadriceps", "native", "custom"]] = Field(
-        default_factory=lambda: ["bptb"], min_length=1)
+        default_factory=lambda: ["bptb"], min_length=1, max_length=MAX_CANDIDATES)
     custom_stiffness_n_per_mm: Annotated[float, Field(gt=0.0, le=5000.0)] | None = None
     lachman_flexion_deg: Annotated[float, Field(ge=0.0, le=120.0)] = 25.0
 
@@ -84,6 +99,18 @@ class PlanOptions(ClosedModel):
         if "custom" in self.grafts and self.custom_stiffness_n_per_mm is None:
             raise ValueError("custom_stiffness_n_per_mm: required for a custom graft")
         return self
+
+    @model_validator(mode="after")
+    def _bounded(self):
+        if (count := self.count()) > MAX_CANDIDATES:
+            raise ValueError(f"the options expand to {count} candidates (bundles x tibial_offsets_mm x "
+                             f"femoral_offsets_mm x tensions x grafts); at most {MAX_CANDIDATES}")
+        return self
+
+    def count(self) -> int:
+        """How many candidates the options expand to, without making them."""
+        return math.prod(len(choices) for choices in (self.bundles, self.tibial_offsets_mm, self.femoral_offsets_mm,
+                                                     self.tensions, self.grafts))
 
     def candidates(self) -> list[Candidate]:
         out = []

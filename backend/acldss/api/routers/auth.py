@@ -1,53 +1,134 @@
-"""Log-in (OAuth2 password form), API keys, users."""
+"""Log-in (OAuth2 password form), log-out, API keys, users and their passwords."""
 
 from __future__ import annotations
 
 from datetime import timedelta
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, HTTPException, status
+from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
 from fastapi.security import OAuth2PasswordRequestForm
-from sqlalchemy import select
+from sqlalchemy import delete, select
 
 from ...config import settings
-from ...db.accounts import UsernameTaken, create_user, verify_password
+from ...db.accounts import UsernameTaken, create_user, hash_password, verify_login, verify_password
 from ...db.models import Token, TokenKind, User, now
-from ..deps import CurrentUser, SessionDep, admin
-from ..schemas import ApiKeyIn, TokenOut, UserIn, UserOut
+from ..deps import CurrentUser, Presented, SessionDep, admin, in_range
+from ..schemas import (
+    ApiKeyCreated,
+    ApiKeyIn,
+    ApiKeyOut,
+    PasswordChange,
+    TokenOut,
+    UserIn,
+    UserOut,
+    UserPatch,
+    errors,
+)
 from ..security import new_token
+from ..throttle import TooManyAttempts, begin_attempt, succeeded
 
 router = APIRouter(prefix="/api/v1", tags=["auth"])
 
 
-@router.post("/auth/token", response_model=TokenOut)
-def login(form: Annotated[OAuth2PasswordRequestForm, Depends()], session: SessionDep):
+def user_out(user: User) -> UserOut:
+    return UserOut(id=user.id, username=user.username, role=user.role, disabled=user.disabled)
+
+
+@router.post("/auth/token", response_model=TokenOut, responses=errors(401, 429))
+def login(form: Annotated[OAuth2PasswordRequestForm, Depends()], request: Request, session: SessionDep):
+    """A bearer token for ACLDSS_TOKEN_HOURS.  Failed attempts per username and all attempts
+    per client address are limited (429 with Retry-After)."""
+    try:
+        attempt = begin_attempt(form.username, request.client.host if request.client else "")
+    except TooManyAttempts as err:
+        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, str(err),
+                            headers={"Retry-After": str(err.wait_s)}) from None
     user = session.scalar(select(User).where(User.username == form.username))
-    if user is None or not verify_password(user.password_hash, form.password):
+    if not verify_login(user, form.password) or user.disabled:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, "wrong username or password",
                             headers={"WWW-Authenticate": "Bearer"})
+    succeeded(attempt, form.username)
     token, digest = new_token("s")
     session.add(Token(user_id=user.id, token_hash=digest, kind=TokenKind.SESSION,
                       expires_at=now() + timedelta(hours=settings().token_hours)))
     return TokenOut(access_token=token)
 
 
-@router.post("/auth/api-keys", response_model=TokenOut, status_code=201)
+@router.post("/auth/logout", status_code=204)
+async def logout(presented: Presented, session: SessionDep):
+    """Revokes the token this request carries (a log-in or an API key): it stops working at once."""
+    session.delete(presented[1])
+    session.commit()  # before the answer: the request dependency's commit would come after it
+    return Response(status_code=204)
+
+
+@router.post("/auth/api-keys", response_model=ApiKeyCreated, status_code=201)
 async def create_api_key(body: ApiKeyIn, user: CurrentUser, session: SessionDep):
-    """A key for scripts, shown once; it does not expire until deleted."""
+    """A key for scripts, shown once; it expires after ACLDSS_API_KEY_DAYS (default 90)."""
     token, digest = new_token("k")
-    session.add(Token(user_id=user.id, token_hash=digest, kind=TokenKind.API_KEY, name=body.name))
-    return TokenOut(access_token=token)
+    row = Token(user_id=user.id, token_hash=digest, kind=TokenKind.API_KEY, name=body.name,
+                expires_at=now() + timedelta(days=settings().api_key_days))
+    session.add(row)
+    session.flush()
+    return ApiKeyCreated(access_token=token, id=row.id, name=body.name, expires_at=row.expires_at)
+
+
+def _keys(user: User):
+    return select(Token).where(Token.user_id == user.id, Token.kind == TokenKind.API_KEY)
+
+
+@router.get("/auth/api-keys", response_model=list[ApiKeyOut])
+async def list_api_keys(user: CurrentUser, session: SessionDep):
+    """Your API keys (never the keys themselves), oldest first."""
+    return [ApiKeyOut(id=k.id, name=k.name, created_at=k.created_at, last_used_at=k.last_used_at,
+                      expires_at=k.expires_at) for k in session.scalars(_keys(user).order_by(Token.id))]
+
+
+@router.delete("/auth/api-keys/{key_id}", status_code=204, responses=errors(404))
+async def delete_api_key(key_id: int, user: CurrentUser, session: SessionDep):
+    key = session.scalar(_keys(user).where(Token.id == key_id)) if in_range(key_id) else None
+    if key is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"you have no API key {key_id}")
+    session.delete(key)
+    session.commit()  # revoked before the answer says so
+    return Response(status_code=204)
 
 
 @router.get("/users/me", response_model=UserOut)
 async def me(user: CurrentUser):
-    return UserOut(id=user.id, username=user.username, role=user.role)
+    return user_out(user)
 
 
-@router.post("/users", response_model=UserOut, status_code=201)
+@router.post("/users/me/password", status_code=204, responses=errors(403))
+def change_password(body: PasswordChange, presented: Presented, session: SessionDep):
+    """A new password; your other log-ins end (API keys stay: delete them if they leaked)."""
+    user, current = presented
+    if not verify_password(user.password_hash, body.current_password):
+        raise HTTPException(status.HTTP_403_FORBIDDEN, "the current password is wrong")
+    user.password_hash = hash_password(body.new_password)
+    session.execute(delete(Token).where(Token.user_id == user.id, Token.kind == TokenKind.SESSION,
+                                        Token.id != current.id))
+    session.commit()  # the old password and the other log-ins end before the answer says so
+    return Response(status_code=204)
+
+
+@router.post("/users", response_model=UserOut, status_code=201, responses=errors(403, 409))
 def post_user(body: UserIn, _: Annotated[User, Depends(admin)], session: SessionDep):
     try:
         user = create_user(session, body.username, body.password, body.role)
     except UsernameTaken as err:
         raise HTTPException(status.HTTP_409_CONFLICT, str(err)) from None
-    return UserOut(id=user.id, username=user.username, role=user.role)
+    return user_out(user)
+
+
+@router.patch("/users/{user_id}", response_model=UserOut, responses=errors(403, 404, 409))
+async def patch_user(user_id: int, body: UserPatch, acting: Annotated[User, Depends(admin)], session: SessionDep):
+    """Disables (or enables again) a user: a disabled user's every token is refused at once."""
+    user = session.get(User, user_id) if in_range(user_id) else None
+    if user is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no user {user_id}")
+    if user.id == acting.id and body.disabled:
+        raise HTTPException(status.HTTP_409_CONFLICT, "an admin may not disable their own account")
+    user.disabled = body.disabled
+    session.commit()  # refused from now on, before the answer says so
+    return user_out(user)

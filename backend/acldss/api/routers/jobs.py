@@ -12,7 +12,7 @@ from ...db.models import Job, JobKind, JobStatus, Role, User
 from ...jobs import state
 from ..deps import CurrentUser, PageDep, SessionDep
 from ..results import JobResult, stored_result
-from ..schemas import JobOut, Page
+from ..schemas import JobOut, Page, errors
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
 # kinds whose results are read under their patient; the others at /jobs/{id}/result
@@ -51,12 +51,12 @@ async def list_jobs(page: PageDep, user: CurrentUser, session: SessionDep,
     return Page(items=[job_out(session, j) for j in rows], total=total, offset=offset, limit=limit)
 
 
-@router.get("/{job_id}", response_model=JobOut)
+@router.get("/{job_id}", response_model=JobOut, responses=errors(404))
 async def read_job(job_id: str, user: CurrentUser, session: SessionDep):
     return job_out(session, _owned(session, user, job_id))
 
 
-@router.post("/{job_id}/cancel", response_model=JobOut)
+@router.post("/{job_id}/cancel", response_model=JobOut, responses=errors(404))
 async def cancel_job(job_id: str, user: CurrentUser, session: SessionDep):
     job = _owned(session, user, job_id)
     state.request_cancel(session, job)
@@ -64,7 +64,7 @@ async def cancel_job(job_id: str, user: CurrentUser, session: SessionDep):
     return job_out(session, job)
 
 
-@router.get("/{job_id}/result", response_model=JobResult,
+@router.get("/{job_id}/result", response_model=JobResult, responses=errors(404, 409),
             description="The job's result, in the shape of its kind: calibration, plan, Lachman or report.")
 async def read_result(job_id: str, user: CurrentUser, session: SessionDep):
     job = _owned(session, user, job_id)

@@ -12,7 +12,7 @@ from ...db.models import KneeModelRow, Patient, Role, User
 from ...knee.model import load_model
 from ...knee.schema import DEFAULT_MODEL
 from ..deps import CurrentUser, SessionDep, audit
-from ..schemas import ModelOut, Page
+from ..schemas import ModelOut, Page, errors
 
 router = APIRouter(prefix="/api/v1/models", tags=["models"])
 TOML = "application/toml"
@@ -47,7 +47,7 @@ async def list_models(user: CurrentUser, session: SessionDep):
     return Page[ModelOut](items=items, total=len(items), offset=0, limit=len(items))
 
 
-@router.get("/{content_hash}", response_class=Response, responses=FILE_RESPONSE)
+@router.get("/{content_hash}", response_class=Response, responses={**FILE_RESPONSE, **errors(404)})
 async def download_model(content_hash: str, user: CurrentUser, session: SessionDep):
     if content_hash == generic_hash():
         return Response(DEFAULT_MODEL.read_text(), media_type=TOML)

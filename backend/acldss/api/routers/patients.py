@@ -25,6 +25,7 @@ from ..schemas import (
     Page,
     PatientOut,
     PlanRequest,
+    errors,
 )
 
 router = APIRouter(prefix="/api/v1/patients", tags=["patients"])
@@ -46,7 +47,7 @@ def _code_free(session: Session, user: User, code: str, except_id: int | None = 
         raise HTTPException(status.HTTP_409_CONFLICT, f"you already have a patient with code {code!r}")
 
 
-@router.post("", response_model=PatientOut, status_code=201)
+@router.post("", response_model=PatientOut, status_code=201, responses=errors(409))
 async def create_patient(body: PatientIn, user: CurrentUser, session: SessionDep):
     _code_free(session, user, body.code)
     patient = Patient(owner_id=user.id, **_fields(body))
@@ -71,14 +72,14 @@ async def list_patients(page: PageDep, user: CurrentUser, session: SessionDep, c
     return Page(items=[_out(p) for p in rows], total=total, offset=offset, limit=limit)
 
 
-@router.get("/{patient_id}", response_model=PatientOut)
+@router.get("/{patient_id}", response_model=PatientOut, responses=errors(404))
 async def read_patient(patient_id: int, user: CurrentUser, session: SessionDep):
     patient = owned_patient(session, user, patient_id)
     audit(session, user, "read", "patient", patient_id, patient_id)
     return _out(patient)
 
 
-@router.put("/{patient_id}", response_model=PatientOut)
+@router.put("/{patient_id}", response_model=PatientOut, responses=errors(404, 409))
 async def update_patient(patient_id: int, body: PatientIn, user: CurrentUser,
                          session: SessionDep):
     patient = owned_patient(session, user, patient_id)
@@ -90,7 +91,7 @@ async def update_patient(patient_id: int, body: PatientIn, user: CurrentUser,
     return _out(patient)
 
 
-@router.delete("/{patient_id}", status_code=204)
+@router.delete("/{patient_id}", status_code=204, responses=errors(404))
 async def delete_patient(patient_id: int, user: CurrentUser, session: SessionDep):
     patient = owned_patient(session, user, patient_id)
     audit(session, user, "delete", "patient", patient_id, patient_id)
@@ -98,7 +99,8 @@ async def delete_patient(patient_id: int, user: CurrentUser, session: SessionDep
     return Response(status_code=204)
 
 
-@router.post("/{patient_id}/lachman-tests", response_model=LachmanTestOut, status_code=201)
+@router.post("/{patient_id}/lachman-tests", response_model=LachmanTestOut, status_code=201,
+             responses=errors(404))
 async def add_lachman_test(patient_id: int, body: LachmanTest, user: CurrentUser,
                            session: SessionDep):
     owned_patient(session, user, patient_id)
@@ -114,7 +116,7 @@ def _test(row: LachmanTestRow) -> LachmanTest:
     return LachmanTest(device=row.device, flexion_deg=row.flexion_deg, knee=row.knee, date=row.date, points=row.points)
 
 
-@router.get("/{patient_id}/lachman-tests", response_model=Page[LachmanTestOut])
+@router.get("/{patient_id}/lachman-tests", response_model=Page[LachmanTestOut], responses=errors(404))
 async def list_lachman_tests(patient_id: int, page: PageDep, user: CurrentUser, session: SessionDep):
     owned_patient(session, user, patient_id)
     offset, limit = page
@@ -126,7 +128,7 @@ async def list_lachman_tests(patient_id: int, page: PageDep, user: CurrentUser, 
                 offset=offset, limit=limit)
 
 
-@router.put("/{patient_id}/mri", response_model=MriLengths)
+@router.put("/{patient_id}/mri", response_model=MriLengths, responses=errors(404))
 async def set_mri(patient_id: int, body: MriLengths, user: CurrentUser, session: SessionDep):
     owned_patient(session, user, patient_id)
     row = session.get(MriRow, patient_id) or MriRow(patient_id=patient_id)
@@ -137,7 +139,7 @@ async def set_mri(patient_id: int, body: MriLengths, user: CurrentUser, session:
     return body
 
 
-@router.get("/{patient_id}/mri", response_model=MriLengths)
+@router.get("/{patient_id}/mri", response_model=MriLengths, responses=errors(404))
 async def read_mri(patient_id: int, user: CurrentUser, session: SessionDep):
     owned_patient(session, user, patient_id)
     row = session.get(MriRow, patient_id)
@@ -169,7 +171,7 @@ def _unprocessable(field: str, message: str) -> HTTPException:
                          [{"loc": ["body", field], "msg": message, "type": "value_error"}])
 
 
-@router.post("/{patient_id}/calibrations", response_model=JobCreated, status_code=202)
+@router.post("/{patient_id}/calibrations", response_model=JobCreated, status_code=202, responses=errors(404))
 async def start_calibration(patient_id: int, response: Response, user: CurrentUser, session: SessionDep,
                             body: CalibrationRequest | None = None, idempotency_key: IdempotencyKey = None):
     patient = owned_patient(session, user, patient_id)
@@ -220,12 +222,12 @@ def _job_list(session, user, patient_id, kind) -> Page[JobListItem]:
     return Page[JobListItem](items=items, total=len(items), offset=0, limit=len(items))
 
 
-@router.get("/{patient_id}/calibrations", response_model=Page[JobListItem])
+@router.get("/{patient_id}/calibrations", response_model=Page[JobListItem], responses=errors(404))
 async def list_calibrations(patient_id: int, user: CurrentUser, session: SessionDep):
     return _job_list(session, user, patient_id, JobKind.CALIBRATION)
 
 
-@router.get("/{patient_id}/calibrations/{job_id}", response_model=CalibrationSummary)
+@router.get("/{patient_id}/calibrations/{job_id}", response_model=CalibrationSummary, responses=errors(404, 409))
 async def read_calibration(patient_id: int, job_id: str, user: CurrentUser,
                            session: SessionDep):
     owned_patient(session, user, patient_id)
@@ -246,7 +248,7 @@ def _calibrated_models(session, patient_id, job_id) -> dict[str, KneeModelRow]:
     return {r.kind: r for r in rows}
 
 
-@router.post("/{patient_id}/plans", response_model=JobCreated, status_code=202)
+@router.post("/{patient_id}/plans", response_model=JobCreated, status_code=202, responses=errors(404))
 async def start_plan(patient_id: int, response: Response, user: CurrentUser, session: SessionDep,
                      body: PlanRequest | None = None, idempotency_key: IdempotencyKey = None):
     owned_patient(session, user, patient_id)
@@ -257,19 +259,19 @@ async def start_plan(patient_id: int, response: Response, user: CurrentUser, ses
     return _start(session, user, JobKind.PLAN, patient_id, inputs, idempotency_key, response)
 
 
-@router.get("/{patient_id}/plans", response_model=Page[JobListItem])
+@router.get("/{patient_id}/plans", response_model=Page[JobListItem], responses=errors(404))
 async def list_plans(patient_id: int, user: CurrentUser, session: SessionDep):
     return _job_list(session, user, patient_id, JobKind.PLAN)
 
 
-@router.get("/{patient_id}/plans/{job_id}", response_model=PlanResult)
+@router.get("/{patient_id}/plans/{job_id}", response_model=PlanResult, responses=errors(404, 409))
 async def read_plan(patient_id: int, job_id: str, user: CurrentUser, session: SessionDep):
     owned_patient(session, user, patient_id)
     audit(session, user, "read", "plan", job_id, patient_id)
     return _result(session, patient_id, JobKind.PLAN, job_id)
 
 
-@router.post("/{patient_id}/simulations", response_model=JobCreated, status_code=202)
+@router.post("/{patient_id}/simulations", response_model=JobCreated, status_code=202, responses=errors(404))
 async def start_lachman(patient_id: int, response: Response, user: CurrentUser, session: SessionDep,
                         body: LachmanRequest | None = None, idempotency_key: IdempotencyKey = None):
     """A simulated Lachman test on the patient's calibrated knee (or its twin, or the generic knee)."""

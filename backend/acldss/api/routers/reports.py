@@ -24,7 +24,7 @@ from ...reports.content import report_content
 from ...reports.render import MEDIA_TYPES, render
 from ..deps import CurrentUser, SessionDep, audit, owned_patient
 from ..results import stored_data
-from ..schemas import BatchOut, BatchRowOut, JobCreated, ReportBatchRequest
+from ..schemas import BatchOut, BatchRowOut, JobCreated, ReportBatchRequest, errors
 from .patients import _latest, _test, latest_finished
 
 router = APIRouter(tags=["reports"])
@@ -40,7 +40,8 @@ def _latest_result(session: Session, patient_id: int, kind: str) -> dict:
     return stored_data(session, job.id)
 
 
-@router.get("/api/v1/patients/{patient_id}/report.{fmt}", response_class=Response, responses=REPORT_FILE)
+@router.get("/api/v1/patients/{patient_id}/report.{fmt}", response_class=Response,
+            responses={**REPORT_FILE, **errors(404, 409)})
 async def patient_report(patient_id: int, fmt: str, user: CurrentUser, session: SessionDep):
     if fmt not in MEDIA_TYPES:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "reports come as .pdf or .html")
@@ -65,10 +66,11 @@ async def start_batch(body: ReportBatchRequest, response: Response, user: Curren
     batch_id = uuid.uuid4().hex
     today = date.today().isoformat()
     jobs = []
+    options = body.options.model_dump(mode="json")
     for record in body.patients:
-        job, _ = state.create(session, JobKind.REPORT, user.id, None, {"record": record, "starts": body.starts,
-                                                                "options": body.options.model_dump(mode="json"),
-                                                                "report_date": today})
+        inputs = {"record": record.model_dump(mode="json", by_alias=True), "starts": body.starts,
+                  "options": options, "report_date": today}
+        job, _ = state.create(session, JobKind.REPORT, user.id, None, inputs)
         job.batch_id = batch_id
         jobs.append(job)
     audit(session, user, "create", "report_batch", batch_id)
@@ -87,7 +89,7 @@ def _batch(session: Session, user: User, batch_id: str) -> list[Job]:
     return jobs
 
 
-@router.get("/api/v1/reports/batch/{batch_id}", response_model=BatchOut)
+@router.get("/api/v1/reports/batch/{batch_id}", response_model=BatchOut, responses=errors(404))
 async def read_batch(batch_id: str, user: CurrentUser, session: SessionDep) -> BatchOut:
     jobs = _batch(session, user, batch_id)
     results = {r.job_id: ReportJobResult.model_validate(r.data)
@@ -106,7 +108,7 @@ async def read_batch(batch_id: str, user: CurrentUser, session: SessionDep) -> B
 
 @router.get("/api/v1/reports/batch/{batch_id}/summary.csv", response_class=Response,
             responses={200: {"description": "summary.csv: a row per patient",
-                             "content": {"text/csv": {"schema": {"type": "string"}}}}})
+                             "content": {"text/csv": {"schema": {"type": "string"}}}}, **errors(404)})
 async def batch_summary(batch_id: str, user: CurrentUser, session: SessionDep):
     listing = await read_batch(batch_id, user, session)
     out = io.StringIO()
@@ -117,7 +119,8 @@ async def batch_summary(batch_id: str, user: CurrentUser, session: SessionDep):
     return Response(out.getvalue(), media_type="text/csv")
 
 
-@router.get("/api/v1/reports/batch/{batch_id}/{job_id}.{fmt}", response_class=Response, responses=REPORT_FILE)
+@router.get("/api/v1/reports/batch/{batch_id}/{job_id}.{fmt}", response_class=Response,
+            responses={**REPORT_FILE, **errors(404)})
 async def batch_file(batch_id: str, job_id: str, fmt: str, user: CurrentUser,
                      session: SessionDep):
     if fmt not in MEDIA_TYPES or job_id not in {j.id for j in _batch(session, user, batch_id)}:

@@ -18,7 +18,7 @@ from ...planning.result import PlanResult
 from ...viewer.registry import ViewerRegistry
 from ..deps import CurrentUser, SessionDep, audit, owned_patient
 from ..results import stored_data
-from ..schemas import ViewerLink
+from ..schemas import ViewerLink, errors
 from ..security import new_token, token_hash
 
 router = APIRouter(tags=["viewer"])
@@ -26,7 +26,8 @@ TOKEN_MINUTES = 30
 VIEWERS = ViewerRegistry(limit=6)  # per API process: viser servers are a few tens of MB each
 
 
-@router.post("/api/v1/patients/{patient_id}/plans/{job_id}/viewer", response_model=ViewerLink, status_code=201)
+@router.post("/api/v1/patients/{patient_id}/plans/{job_id}/viewer", response_model=ViewerLink, status_code=201,
+             responses=errors(404))
 async def open_viewer(patient_id: int, job_id: str, user: CurrentUser, session: SessionDep):
     """A URL to the plan's 3D viewer, valid for 30 minutes and for this plan only."""
     owned_patient(session, user, patient_id)
