@@ -66,3 +66,18 @@ def test_bad_positions_and_other_clinicians(service, planned):
                        ).status_code == 404
     other = service.user("dr-other", "clinician")
     assert other.post(url, json={"tibial_offset_mm": [0, 0]}).status_code == 404
+
+
+def test_a_plan_under_uncertainty_through_the_api(planned):
+    doctor, pid, _, _ = planned
+    started = doctor.post(f"/api/v1/patients/{pid}/plans", json={**PLAN, "uncertainty": 3})
+    assert started.status_code == 202, started.text
+    job = wait_for(doctor, started.json()["status_url"])
+    assert job["status"] == "succeeded", job
+    result = doctor.get(job["result_url"]).json()
+    assert result["uncertainty"]["samples"] == 3 and result["uncertainty"]["summary"]
+    assert sum(c["p_best"] for c in result["candidates"]) == pytest.approx(1.0)
+    assert all(1 <= c["rank_interval"][0] <= c["rank_interval"][1] <= 2 for c in result["candidates"])
+    twenty_tensions = {"tensions": [{"pretension_n": t} for t in range(10, 210, 10)]}  # 9 x 2 x 20 = 360 candidates
+    too_much = doctor.post(f"/api/v1/patients/{pid}/plans", json={"options": twenty_tensions, "uncertainty": 64})
+    assert too_much.status_code == 422 and "65 plans x 360 candidates" in too_much.text

@@ -144,10 +144,28 @@ class CalibrationRequest(BaseModel):
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0  # numpy's seed range
 
 
+# simulations one request may ask for (a batch: patients x candidates; a plan under
+# uncertainty: (samples + 1) x candidates): 20,000 is ten full
+# 2,000-candidate plans or 277 patients of the default sweep (72), a day's work for a few
+# workers; a larger study is several batches, so no one request holds the queue for days
+MAX_REQUEST_SIMULATIONS = 20_000
+
+
 class PlanRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
     options: PlanOptions = Field(default_factory=PlanOptions)
     calibration_job_id: str | None = Field(default=None, description="default: the latest calibration")
+    uncertainty: Annotated[int, Field(ge=2, le=64)] | None = Field(
+        default=None, description="also plan over this many knees drawn from the calibration's posterior: each "
+                                  "candidate's p_best, rank_interval and laxity_interval_mm (each sample is a plan)")
+
+    @model_validator(mode="after")
+    def _bounded(self):
+        plans = 1 + (self.uncertainty or 0)
+        if (total := plans * self.options.count()) > MAX_REQUEST_SIMULATIONS:
+            raise ValueError(f"uncertainty: {plans} plans x {self.options.count()} candidates = {total} simulations; "
+                             f"at most {MAX_REQUEST_SIMULATIONS} in one request")
+        return self
 
 
 class LachmanRequest(BaseModel):
@@ -236,12 +254,6 @@ class PatientRecord(PatientIn):
         return tests
 
 
-# simulations one batch may ask for, patients x candidates per plan: 20,000 is ten full
-# 2,000-candidate plans or 277 patients of the default sweep (72), a day's work for a few
-# workers; a larger study is several batches, so no one request holds the queue for days
-MAX_BATCH_CANDIDATES = 20_000
-
-
 class ReportBatchRequest(BaseModel):
     """Patients, each of which becomes its own job (so more workers finish sooner), all
     planned with the same options; patients x candidates at most 20,000."""
@@ -253,7 +265,7 @@ class ReportBatchRequest(BaseModel):
 
     @model_validator(mode="after")
     def _bounded(self):
-        if (total := len(self.patients) * self.options.count()) > MAX_BATCH_CANDIDATES:
+        if (total := len(self.patients) * self.options.count()) > MAX_REQUEST_SIMULATIONS:
             raise ValueError(f"patients x candidates: {len(self.patients)} x {self.options.count()} = {total} "
-                             f"simulations; at most {MAX_BATCH_CANDIDATES} in one batch")
+                             f"simulations; at most {MAX_REQUEST_SIMULATIONS} in one batch")
         return self

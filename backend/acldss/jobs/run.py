@@ -19,6 +19,7 @@ from ..knee.schema import DEFAULT_MODEL, dumps_spec, load_spec, loads_spec
 from ..outcomes import Outcome, classify
 from ..planning import plan
 from ..planning.candidates import PlanOptions
+from ..planning.uncertainty import plan_under_uncertainty
 from ..protocols.lachman import lachman
 from . import state
 
@@ -72,8 +73,13 @@ def _calibration(inputs: dict, reporter: Reporter) -> tuple[dict, list[KneeModel
 def _plan(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
     injured = compile_model(loads_spec(inputs["injured_model"]))
     intact = compile_model(loads_spec(inputs["intact_model"]))
-    result = plan(injured, intact, PlanOptions.model_validate(inputs["options"]), workers=_processes(),
-                  progress=reporter.progress, cancel=reporter.cancel)
+    options = PlanOptions.model_validate(inputs["options"])
+    if inputs.get("uncertainty"):
+        result = plan_under_uncertainty(injured, intact, options, inputs["uncertainty"], workers=_processes(),
+                                        progress=reporter.progress, cancel=reporter.cancel)
+    else:
+        result = plan(injured, intact, options, workers=_processes(), progress=reporter.progress,
+                      cancel=reporter.cancel)
     result.models = {"injured": injured.content_hash, "intact_twin": intact.content_hash}
     return result.model_dump(mode="json"), []
 

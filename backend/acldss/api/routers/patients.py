@@ -254,7 +254,7 @@ async def start_plan(patient_id: int, response: Response, user: CurrentUser, ses
     owned_patient(session, user, patient_id)
     body = body or PlanRequest()
     models = _calibrated_models(session, patient_id, body.calibration_job_id)
-    inputs = {"patient_id": patient_id, "options": body.options.model_dump(mode="json"),
+    inputs = {"patient_id": patient_id, "options": body.options.model_dump(mode="json"), "uncertainty": body.uncertainty,
               "injured_model": models["calibrated"].spec_toml, "intact_model": models["intact_twin"].spec_toml}
     return _start(session, user, JobKind.PLAN, patient_id, inputs, idempotency_key, response)
 
