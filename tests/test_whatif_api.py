@@ -2,6 +2,10 @@
 own numbers; a position off the grid is scored the same way; bad input names its field;
 another clinician's plan stays invisible."""
 
+import os
+import signal
+from pathlib import Path
+
 import pytest
 from acldss.knee.model import compile_model
 from acldss.knee.schema import loads_spec
@@ -81,3 +85,42 @@ def test_a_plan_under_uncertainty_through_the_api(planned):
     twenty_tensions = {"tensions": [{"pretension_n": t} for t in range(10, 210, 10)]}  # 9 x 2 x 20 = 360 candidates
     too_much = doctor.post(f"/api/v1/patients/{pid}/plans", json={"options": twenty_tensions, "uncertainty": 64})
     assert too_much.status_code == 422 and "65 plans x 360 candidates" in too_much.text
+
+
+def _engine_processes(root: int) -> list[int]:
+    """The API's engine process(es): descendants of the server started from a fork server
+    by another fork-server process (/proc, as no process library is installed)."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+
+    def cmdline(pid: int) -> str:
+        try:
+            return (Path("/proc") / str(pid) / "cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            return ""
+
+    found, stack = [], [root]
+    while stack:
+        pid = stack.pop()
+        for child in children.get(pid, []):
+            if "forkserver" in cmdline(child) and "forkserver" in cmdline(pid):
+                found.append(child)
+            stack.append(child)
+    return found
+
+
+def test_a_dead_engine_process_is_replaced(service, planned):
+    doctor, pid, plan_id, _ = planned
+    url = f"/api/v1/patients/{pid}/plans/{plan_id}/what-if"
+    assert doctor.post(url, json={"tibial_offset_mm": [1.0, 0.0]}, timeout=120).status_code == 200
+    engines = [p for server in service.processes for p in _engine_processes(server.pid)]
+    assert engines, "no engine process found under the server"
+    for engine in engines:
+        os.kill(engine, signal.SIGKILL)
+    again = doctor.post(url, json={"tibial_offset_mm": [1.0, 0.0]}, timeout=120)
+    assert again.status_code == 200, again.text

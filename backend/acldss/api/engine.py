@@ -13,6 +13,7 @@ import asyncio
 import threading
 from collections import OrderedDict
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
 from ..knee.model import KneeModel, compile_model
 from ..knee.schema import loads_spec
@@ -44,15 +45,25 @@ def _what_if(plan_id: str, knees: dict[str, str], reference: Curves, flexion_deg
     return result.candidates[0] if result.candidates else result.failed[0].error
 
 
-def _engine() -> ProcessPoolExecutor:
+def _engine(broken: ProcessPoolExecutor | None = None) -> ProcessPoolExecutor:
+    """The engine process's pool; a new one in place of ``broken`` (its process died)."""
     global _pool
     with _pool_lock:
-        if _pool is None:
+        if _pool is None or _pool is broken:
+            if _pool is not None:
+                _pool.shutdown(wait=False, cancel_futures=True)
             _pool = ProcessPoolExecutor(1, mp_context=process_context())
         return _pool
 
 
 async def what_if_on_plan(plan_id: str, knees: dict[str, str], reference: Curves, flexion_deg: float,
                           candidate: Candidate) -> WhatIfCandidate | str:
+    """In the engine process; where that process has died (killed, out of memory), once
+    more in a new one, whose first answer compiles the plan's knees again."""
     loop = asyncio.get_running_loop()
-    return await loop.run_in_executor(_engine(), _what_if, plan_id, knees, reference, flexion_deg, candidate)
+    pool = _engine()
+    try:
+        return await loop.run_in_executor(pool, _what_if, plan_id, knees, reference, flexion_deg, candidate)
+    except BrokenProcessPool:
+        return await loop.run_in_executor(_engine(broken=pool), _what_if, plan_id, knees, reference, flexion_deg,
+                                          candidate)
