@@ -116,6 +116,20 @@ class Service:
                             headers={"Authorization": f"Bearer {token.json()['access_token']}"})
 
 
+def clinician_made_by(admin: httpx.Client, service: Service, username: str) -> httpx.Client:
+    """A clinician account made through the API by ``admin``, logged in."""
+    made = admin.post("/api/v1/users", json={"username": username, "password": "a-long-password", "role": "clinician"})
+    assert made.status_code == 201, made.text
+    return service.login(username)
+
+
+def patient_of(client: httpx.Client, patient: dict) -> dict:
+    """A patient record made through the API."""
+    made = client.post("/api/v1/patients", json=patient)
+    assert made.status_code == 201, made.text
+    return made.json()
+
+
 def wait_for(client: httpx.Client, job_url: str, timeout_s: float = 240, until=("succeeded", "failed", "cancelled")):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

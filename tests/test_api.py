@@ -6,7 +6,7 @@ import pytest
 from acldss.calibration import CalibrationSummary
 from acldss.db.models import AuditEntry
 from acldss.planning.result import PlanResult
-from service import Service, environment, free_port, reset_postgres, reset_redis, wait_for
+from service import Service, clinician_made_by, environment, free_port, patient_of, reset_postgres, reset_redis, wait_for
 from sqlalchemy import create_engine, func, select
 
 PATIENT = {"code": "KNEE-017", "birth_year": 1994, "sex": "female", "height_m": 1.68, "mass_kg": 61.0,
@@ -41,16 +41,12 @@ def admin(service):
 
 @pytest.fixture(scope="module")
 def clinician(service, admin):
-    made = admin.post("/api/v1/users", json={"username": "dr-a", "password": "a-long-password", "role": "clinician"})
-    assert made.status_code == 201, made.text
-    return service.login("dr-a")
+    return clinician_made_by(admin, service, "dr-a")
 
 
 @pytest.fixture(scope="module")
 def patient(clinician):
-    made = clinician.post("/api/v1/patients", json=PATIENT)
-    assert made.status_code == 201, made.text
-    return made.json()
+    return patient_of(clinician, PATIENT)
 
 
 def test_whole_flow_from_patient_to_plan(service, clinician, patient):

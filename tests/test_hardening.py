@@ -11,7 +11,7 @@ from pathlib import Path
 import httpx
 import pytest
 from acldss.db.models import Token
-from service import Service, environment, free_port, reset_postgres, reset_redis, wait_for
+from service import Service, clinician_made_by, environment, free_port, patient_of, reset_postgres, reset_redis, wait_for
 from sqlalchemy import create_engine, update
 from test_api import INJURED, PATIENT
 
@@ -39,16 +39,12 @@ def admin(service):
 
 @pytest.fixture(scope="module")
 def clinician(service, admin):
-    made = admin.post("/api/v1/users", json={"username": "dr-h", "password": "a-long-password", "role": "clinician"})
-    assert made.status_code == 201, made.text
-    return service.login("dr-h")
+    return clinician_made_by(admin, service, "dr-h")
 
 
 @pytest.fixture(scope="module")
 def patient(clinician):
-    made = clinician.post("/api/v1/patients", json=PATIENT)
-    assert made.status_code == 201, made.text
-    return made.json()
+    return patient_of(clinician, PATIENT)
 
 
 def refused(response: httpx.Response, field: str) -> bool:

@@ -199,7 +199,7 @@ def optimise(injured: KneeModel, intact: KneeModel, kind: str, graft: str, tensi
         pass  # the best point so far stands
     best_value, best_x = search.best
     region = _region(search, best_x, best_value, workers)
-    entry = what_if(injured, intact, [search.candidate(best_x)], flexion_deg).candidates[0]
+    entry = what_if(injured, intact, [search.candidate(best_x)], flexion_deg, reference=reference).candidates[0]
     return Optimum(best=CandidateResult(**{k: v for k, v in dict(entry).items() if k != "elapsed_s"}),
                    grid_best_id=grid_candidates[start].id, grid_best_error=float(grid_values[start]), evaluations=search.evaluations,
                    elapsed_s=time.perf_counter() - started, region_tibial_mm=region)
