@@ -38,7 +38,8 @@ def setup_patient(service: Service):
 
 def test_a_killed_worker_loses_no_job(bare):
     client, pid = setup_patient(bare)
-    job_url = client.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 3}).json()["status_url"]
+    # 24 starts: several seconds of work, so the kill lands mid-calibration on a fast engine too
+    job_url = client.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 24}).json()["status_url"]
     first = bare.start("worker", "--workers", "1")
     running = wait_for(client, job_url, until=("running",))
     time.sleep(1.0)

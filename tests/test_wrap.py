@@ -9,9 +9,10 @@ from acldss.knee.paths import wrapped_segment
 from acldss.knee.schema import Muscle
 
 
-def length(p, s, radius=0.02, sense=1.0):
+def length(p, s, radius=0.02, sense=1.0, hess=None):
     grad = np.empty(3)
-    return wrapped_segment(np.asarray(p, float), np.asarray(s, float), np.zeros(3), radius, sense, grad), grad
+    hess = np.empty((3, 3)) if hess is None else hess
+    return wrapped_segment(np.asarray(p, float), np.asarray(s, float), np.zeros(3), radius, sense, grad, hess), grad
 
 
 def test_a_path_through_the_axis_wraps_half_way_round():
@@ -44,6 +45,18 @@ def test_gradient_is_the_length_derivative(seed):
     numeric = [(length(p, s + h * e)[0] - length(p, s - h * e)[0]) / (2 * h) for e in np.eye(3)]
     assert np.allclose(grad, numeric, rtol=1e-6, atol=1e-9)
     assert value >= np.linalg.norm(s - p) - 1e-15
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_hessian_is_the_gradient_derivative(seed):
+    rng = np.random.default_rng(seed)
+    p = np.array([rng.uniform(-0.06, 0.0), rng.uniform(0.03, 0.3), rng.uniform(-0.02, 0.02)])
+    s = np.array([rng.uniform(-0.05, 0.02), rng.uniform(-0.06, -0.025), rng.uniform(-0.02, 0.02)])
+    hess = np.empty((3, 3))
+    length(p, s, hess=hess)
+    h = 1e-6
+    numeric = np.array([(length(p, s + h * e)[1] - length(p, s - h * e)[1]) / (2 * h) for e in np.eye(3)])
+    assert np.allclose(hess, numeric, rtol=1e-6, atol=1e-6 * np.abs(hess).max())
 
 
 def test_wrapped_and_straight_meet_with_the_same_slope():

@@ -178,3 +178,84 @@ def _contact_batch(R, p, axes, v, moving, every_face, centroids, areas, compartm
                        cell_faces, cell_start, cell_center, cell_radius, cell_compartment, sphere_centers, radii,
                        modulus, thickness, nonlinear, dissipation, depth[i], pressure[i], force[i], moment[i])
     return force, moment, depth, pressure
+
+
+@njit(cache=True)
+def face_pressure_slope(depth, modulus, thickness, nonlinear):
+    """d(face_pressure)/d(depth) (Pa/m)."""
+    if depth <= 0.0:
+        return 0.0
+    if nonlinear:
+        return modulus / (thickness - depth) if depth < 0.999 * thickness else 0.0
+    return modulus / thickness
+
+
+@njit(cache=True)
+def contact_stiffness(R, p, dR, d2R, centroids, areas, cell_faces, cell_start, cell_center, cell_radius,
+                      cell_compartment, sphere_centers, radii, modulus, thickness, nonlinear, tau, jac):
+    """Add the static contact's generalised forces to ``tau`` and their Jacobian to ``jac``.
+    The energy depends on the pose only through each condyle centre s = R^T (S - p) in the
+    tibia frame, and dV/ds is the force F the faces take (sum of w (c - s)); so
+    tau = -(ds/dq)^T F and dtau/dq = -(ds/dq)^T (dF/ds) (ds/dq) - F . d2s/dq2, where
+    dF/ds = sum A [(p' + p / dist) n n^T - (p / dist) I] over the faces in contact."""
+    n_k = radii.shape[0]
+    centers, forces, stiff = np.zeros((n_k, 3)), np.zeros((n_k, 3)), np.zeros((n_k, 3, 3))
+    arm = np.empty((n_k, 3))
+    for k in range(n_k):
+        for j in range(3):
+            arm[k, j] = sphere_centers[k, j] - p[j]
+        for i in range(3):
+            centers[k, i] = R[0, i] * arm[k, 0] + R[1, i] * arm[k, 1] + R[2, i] * arm[k, 2]
+    for cell in range(cell_start.shape[0] - 1):
+        k = cell_compartment[cell]
+        s = centers[k]
+        gx, gy, gz = cell_center[cell, 0] - s[0], cell_center[cell, 1] - s[1], cell_center[cell, 2] - s[2]
+        if np.sqrt(gx * gx + gy * gy + gz * gz) - cell_radius[cell] >= radii[k]:
+            continue
+        for index in range(cell_start[cell], cell_start[cell + 1]):
+            f = cell_faces[index]
+            dx, dy, dz = centroids[f, 0] - s[0], centroids[f, 1] - s[1], centroids[f, 2] - s[2]
+            dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+            d = radii[k] - dist
+            if d <= 0.0:
+                continue
+            pr = face_pressure(d, modulus[f], thickness[f], nonlinear)
+            across = areas[f] * pr / dist
+            along = (areas[f] * face_pressure_slope(d, modulus[f], thickness[f], nonlinear) + across) / (dist * dist)
+            forces[k, 0] += across * dx
+            forces[k, 1] += across * dy
+            forces[k, 2] += across * dz
+            g = stiff[k]
+            g[0, 0] += along * dx * dx - across
+            g[0, 1] += along * dx * dy
+            g[0, 2] += along * dx * dz
+            g[1, 1] += along * dy * dy - across
+            g[1, 2] += along * dy * dz
+            g[2, 2] += along * dz * dz - across
+    ds, kds, rf = np.empty((3, 6)), np.empty((3, 6)), np.empty(3)
+    for k in range(n_k):
+        g = stiff[k]
+        g[1, 0], g[2, 0], g[2, 1] = g[0, 1], g[0, 2], g[1, 2]
+        for i in range(3):
+            for c in range(3):
+                ds[i, c] = -R[c, i]
+            for j in range(3):
+                ds[i, 3 + j] = dR[j, 0, i] * arm[k, 0] + dR[j, 1, i] * arm[k, 1] + dR[j, 2, i] * arm[k, 2]
+        F = forces[k]
+        for i in range(3):
+            for a in range(6):
+                kds[i, a] = g[i, 0] * ds[0, a] + g[i, 1] * ds[1, a] + g[i, 2] * ds[2, a]
+        for a in range(6):
+            tau[a] -= ds[0, a] * F[0] + ds[1, a] * F[1] + ds[2, a] * F[2]
+            for b in range(6):
+                jac[a, b] -= ds[0, a] * kds[0, b] + ds[1, a] * kds[1, b] + ds[2, a] * kds[2, b]
+        for j in range(3):
+            for c in range(3):  # d2s/dq_c dq_(3+j) . F = -(dR_j F)_c
+                rf[c] = dR[j, c, 0] * F[0] + dR[j, c, 1] * F[1] + dR[j, c, 2] * F[2]
+                jac[c, 3 + j] += rf[c]
+                jac[3 + j, c] += rf[c]
+            for m in range(3):
+                bent = 0.0
+                for i in range(3):
+                    bent += arm[k, i] * (d2R[j, m, i, 0] * F[0] + d2R[j, m, i, 1] * F[1] + d2R[j, m, i, 2] * F[2])
+                jac[3 + j, 3 + m] -= bent

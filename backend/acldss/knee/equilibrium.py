@@ -11,6 +11,8 @@ load sweep follows the continuous branch a forward simulation follows.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from . import newton
@@ -19,6 +21,7 @@ from .errors import ConvergenceError
 from .forces import ExternalLoad, Workspace
 from .kinematics import COORDINATES, FLEXION, tibia_pose
 from .model import KneeModel
+from .stiffness import StiffnessWorkspace
 
 FREE_BUT_FLEXION = (0, 1, 2, 4, 5)
 FORCE_TOL_N = 1e-3
@@ -75,15 +78,11 @@ def _iterate(model: KneeModel, q0, load: ExternalLoad | None, free, max_iter: in
     retried from the last pose as a Levenberg-Marquardt step on the residual itself (its
     true Jacobian, so a descent direction even where the stiffness is indefinite or the
     load follows the tibia), more damped at each retry."""
-    free = np.array(free, dtype=np.int64)
-    is_translation = free < 3
-    weight = np.where(is_translation, 1.0, 1.0 / LEVER_M)
-    tolerance = np.where(is_translation, FORCE_TOL_N, MOMENT_TOL_NM)
-    ws = Workspace(model, len(free) + 1)
-    point, direction = ws.set_load(load)
-    status, q, merit = newton.iterate(np.array(q0, dtype=float), free, weight, tolerance, MAX_STEP[free], FD_STEP,
-                                      max_iter, point, direction, model.n_bundles, ws.q, ws.v, ws.magnitude,
-                                      ws.scratch, ws.kernel_outputs, ws.arrays)
+    free, weight, tolerance, max_step = _free_arrays(tuple(free))
+    ws = StiffnessWorkspace.of(model)
+    point, direction, magnitude = ws.load_arguments(load)
+    status, q, merit = newton.iterate(np.array(q0, dtype=float), free, weight, tolerance, max_step, max_iter,
+                                      point, direction, magnitude, model.n_bundles, ws.scratch, ws.outputs, ws.arrays)
     if status == newton.STALLED:
         raise _Stalled(f"equilibrium not found in {max_iter} iterations (residual {np.sqrt(merit):.3g} N); "
                        "the knee may have no stable pose under this load", q)
@@ -91,6 +90,15 @@ def _iterate(model: KneeModel, q0, load: ExternalLoad | None, free, max_iter: in
         bad = [COORDINATES[i] for i in range(6) if not model.lower[i] <= q[i] <= model.upper[i]]
         raise ConvergenceError(f"equilibrium lies outside the joint range of {bad}")
     return q
+
+
+@functools.cache
+def _free_arrays(free: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The free coordinates' indices, merit weights, tolerances and step limits."""
+    index = np.array(free, dtype=np.int64)
+    is_translation = index < 3
+    return (index, np.where(is_translation, 1.0, 1.0 / LEVER_M), np.where(is_translation, FORCE_TOL_N, MOMENT_TOL_NM),
+            MAX_STEP[index])
 
 
 def _halving(q_from, start: float, stop: float, min_step: float, step, last_resort) -> np.ndarray:

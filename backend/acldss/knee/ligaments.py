@@ -36,6 +36,16 @@ def spring_force(strain, k, eps_l):
 
 
 @vectorize(["float64(float64, float64, float64)"], cache=True)
+def spring_stiffness(strain, k, eps_l):
+    """d(spring_force)/d(strain), for the analytic Jacobian (``knee/stiffness.py``)."""
+    if strain <= 0.0:
+        return 0.0
+    if strain <= 2.0 * eps_l:
+        return 0.5 * k * strain / eps_l
+    return k
+
+
+@vectorize(["float64(float64, float64, float64)"], cache=True)
 def damping_force(strain, strain_rate, c):
     if strain <= 0.0 or strain_rate <= 0.0:
         return 0.0

@@ -46,6 +46,23 @@ def tendon_force(mt_length, fmax, opt, slack, pennation, activation):
     return fmax * (activation * active_force_length(n) + passive_force_length(n)) * cos_p
 
 
+@vectorize(["float64(float64, float64, float64, float64, float64, float64)"], cache=True)
+def tendon_stiffness(mt_length, fmax, opt, slack, pennation, activation):
+    """d(tendon_force)/d(mt_length) (N/m), for the analytic Jacobian; zero while slack."""
+    along = mt_length - slack
+    if along <= 0.0:
+        return 0.0
+    height = opt * np.sin(pennation)
+    fiber = np.sqrt(along * along + height * height)
+    n, cos_p = fiber / opt, along / fiber
+    active = activation * active_force_length(n)
+    passive = passive_force_length(n)
+    slope = -2.0 * (n - 1.0) / GAMMA * active
+    if n > 1.0:
+        slope += K_PE / STRAIN_PE * np.exp(K_PE * (n - 1.0) / STRAIN_PE) / np.expm1(K_PE)
+    return fmax * (slope * cos_p * cos_p / opt + (active + passive) * height * height / fiber ** 3)
+
+
 def elastic_energy(mt_length, fmax, opt, slack, pennation, activation):
     """Work done on the unit from the fibre's shortest length (J); with a rigid tendon the
     tendon force times d(mt length) equals the fibre force times d(fibre length)."""

@@ -1,8 +1,7 @@
 """The static solver's damped Newton iteration, compiled beside the force kernel.
 
 The same iteration as ``equilibrium._iterate`` describes, run in one compiled call: the
-residual and its forward-difference Jacobian (one batch of n + 1 poses through
-``forces._forces``), the symmetrised Newton step, the Levenberg-Marquardt retry of a step
+residual and its exact Jacobian (``stiffness.static_stiffness``), the symmetrised Newton step, the Levenberg-Marquardt retry of a step
 that raised the weighted residual, and the step limit, with no Python between
 iterations (which cost more than the kernel itself did).
 """
@@ -12,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .forces import _forces
+from .stiffness import static_stiffness
 
 CONVERGED, STALLED = 0, 1
 NEWTON_DAMPING = 1e-6  # of each diagonal stiffness: a near-singular knee moves least
@@ -43,27 +42,22 @@ def _marquardt_step(jacobian, r, weight, damping):
 
 
 @njit(cache=True)
-def iterate(q0, free, weight, tolerance, max_step, fd_step, max_iter, point, direction, n_bundles,
-            q, v, magnitude, scratch, outputs, arrays):
+def iterate(q0, free, weight, tolerance, max_step, max_iter, point, direction, magnitude, n_bundles, scratch,
+            outputs, arrays):
     """Returns (status, pose, merit): CONVERGED with the equilibrium, or STALLED with the
-    best pose reached.  ``q``, ``v``, ``magnitude``, ``scratch`` and ``outputs`` are a
-    ``forces.Workspace`` of n + 1 poses (the load's magnitude already set), ``arrays`` the
-    model's kernel arrays."""
+    best pose reached.  ``scratch`` and ``outputs`` are a ``stiffness.StiffnessWorkspace``'s,
+    ``arrays`` the model's kernel arrays."""
     n = free.shape[0]
-    tau = outputs[0]
+    tau, full_jacobian = outputs[0], outputs[1]
     pose = q0.copy()
     best_merit, best_pose = np.inf, pose.copy()
     best_r, best_jacobian = np.zeros(n), np.zeros((n, n))
     r, jacobian = np.zeros(n), np.zeros((n, n))
     damping = 0.0
     for _ in range(max_iter):
-        for k in range(n + 1):
-            q[k] = pose
-        for k in range(n):
-            q[k + 1, free[k]] += fd_step
-        _forces(q, v, False, True, False, point, direction, magnitude, n_bundles, *scratch, *outputs, *arrays)
+        static_stiffness(pose, True, point, direction, magnitude, n_bundles, *scratch, *outputs, *arrays)
         for a in range(n):
-            r[a] = tau[0, free[a]]
+            r[a] = tau[free[a]]
         merit = np.sum((r * weight) ** 2)
         if merit > best_merit:  # the last step made things worse: retry it damped
             pose, r, jacobian = best_pose.copy(), best_r.copy(), best_jacobian.copy()
@@ -75,7 +69,7 @@ def iterate(q0, free, weight, tolerance, max_step, fd_step, max_iter, point, dir
                 return CONVERGED, pose, merit
             for a in range(n):
                 for b in range(n):
-                    jacobian[a, b] = (tau[b + 1, free[a]] - r[a]) / fd_step
+                    jacobian[a, b] = full_jacobian[free[a], free[b]]
             best_merit, best_pose, best_r, best_jacobian = merit, pose.copy(), r.copy(), jacobian.copy()
             damping = damping / 3.0 if damping > 1e-6 else 0.0
         try:

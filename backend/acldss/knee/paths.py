@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
-from .kinematics import FLEXION, tibia_pose
+from .kinematics import FLEXION, add_point_curvature, point_jacobian, tibia_pose
 
 FEMUR, TIBIA, PATELLA = "femur", "tibia", "patella"
 
@@ -139,14 +139,24 @@ def path_scratch(paths: PathSet) -> tuple:
 
 
 @njit(cache=True)
-def wrapped_segment(femoral, tibial, center, radius, sense, grad):
+def patella_curvature(flexion, radius, angle0, ratio, out):
+    """Fill d2(patella position)/d(flexion)2."""
+    a = angle0 - ratio * flexion
+    out[0], out[1], out[2] = -ratio * ratio * radius * np.cos(a), -ratio * ratio * radius * np.sin(a), 0.0
+
+
+@njit(cache=True)
+def wrapped_segment(femoral, tibial, center, radius, sense, grad, hess):
     """Length of the shortest path from ``femoral`` to ``tibial`` that keeps outside a
     cylinder (axis along z through ``center``) on the side ``sense`` says, and in ``grad``
-    its gradient with respect to the tibial point.  In the cylinder's cross-section the
-    path is tangent, arc, tangent; unrolled, the whole path is a straight line, so its
-    length is the hypotenuse of that planar length and the axial separation.  Where the
-    straight line clears the cylinder (the tangent points would cross) it is the straight
-    line, which the wrapped length meets with the same slope."""
+    and ``hess`` its gradient and Hessian with respect to the tibial point.  In the
+    cylinder's cross-section the path is tangent, arc, tangent; unrolled, the whole path
+    is a straight line, so its length is the hypotenuse of that planar length and the
+    axial separation.  Where the straight line clears the cylinder (the tangent points
+    would cross) it is the straight line, which the wrapped length meets with the same
+    slope.  The planar length's gradient is the unit tangent u at the tibial end and its
+    Hessian (I - u u^T) / l_s, l_s the tangent's length: the tangent turns about its
+    point on the cylinder as the tibial point moves across it."""
     px, py = femoral[0] - center[0], femoral[1] - center[1]
     sx, sy = tibial[0] - center[0], tibial[1] - center[1]
     dz = tibial[2] - femoral[2]
@@ -163,10 +173,28 @@ def wrapped_segment(femoral, tibial, center, radius, sense, grad):
             ux = (sx - radius * np.cos(t2)) / ls
             uy = (sy - radius * np.sin(t2)) / ls
             grad[0], grad[1], grad[2] = planar / length * ux, planar / length * uy, dz / length
+            # d2L = (a a^T + P d2P + e_z e_z^T - grad grad^T) / L, a = (u, 0), P the planar length
+            a = (ux, uy, 0.0)
+            for i in range(3):
+                for j in range(3):
+                    hess[i, j] = a[i] * a[j] - grad[i] * grad[j]
+            hess[2, 2] += 1.0
+            turn = planar / ls
+            hess[0, 0] += turn * (1.0 - ux * ux)
+            hess[0, 1] -= turn * ux * uy
+            hess[1, 0] -= turn * ux * uy
+            hess[1, 1] += turn * (1.0 - uy * uy)
+            for i in range(3):
+                for j in range(3):
+                    hess[i, j] /= length
             return length
-    d0, d1 = tibial[0] - femoral[0], tibial[1] - femoral[1]
-    length = np.sqrt(d0 * d0 + d1 * d1 + dz * dz)
-    grad[0], grad[1], grad[2] = d0 / length, d1 / length, dz / length
+    d = (tibial[0] - femoral[0], tibial[1] - femoral[1], dz)
+    length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    for i in range(3):
+        grad[i] = d[i] / length
+    for i in range(3):
+        for j in range(3):
+            hess[i, j] = ((1.0 if i == j else 0.0) - grad[i] * grad[j]) / length
     return length
 
 
@@ -199,14 +227,14 @@ def path_geometry(R, p, lin, omega, moving, flexion, flexion_rate, femur_points,
         vel[nf + nt, r] = dpos[r] * flexion_rate
     lengths[:] = 0.0
     rates[:] = 0.0
-    grad = np.empty(3)
+    grad, hess = np.empty(3), np.empty((3, 3))
     for s in range(seg_start.shape[0]):
         w = seg_wrap[s]
         start, end = seg_start[s], seg_end[s]
         if w >= 0:
             tibia_first = start >= nf
             a, b = (end, start) if tibia_first else (start, end)
-            length = wrapped_segment(x[a], x[b], wrap_center[w], wrap_radius[w], wrap_sense[w], grad)
+            length = wrapped_segment(x[a], x[b], wrap_center[w], wrap_radius[w], wrap_sense[w], grad, hess)
             sign = -1.0 if tibia_first else 1.0
             for r in range(3):
                 unit[s, r] = sign * grad[r]
@@ -249,3 +277,74 @@ def path_wrench(p, n_femur, n_tibia, seg_start, seg_end, owner, x, unit, tension
             elif point == patella:
                 flexion_force += f0 * dpos[0] + f1 * dpos[1] + f2 * dpos[2]
     return flexion_force
+
+
+@njit(cache=True)
+def _end_jacobian(point, n_femur, patella, tibia_points, dR, dpos, J):
+    """dx/dq (3x6) of one path point: nothing for the femur's, the tibia's rigid motion, the
+    patella's track in flexion."""
+    if n_femur <= point < patella:
+        point_jacobian(dR, tibia_points[point - n_femur], J)
+        return
+    J[:] = 0.0
+    if point == patella:
+        for r in range(3):
+            J[r, FLEXION] = dpos[r]
+
+
+@njit(cache=True)
+def _add_end_curvature(point, n_femur, patella, tibia_points, d2R, d2pos, vec, scale, H):
+    """Add ``scale`` times vec . d2x/dq2 of one path point to H."""
+    if n_femur <= point < patella:
+        add_point_curvature(d2R, tibia_points[point - n_femur], vec, scale, H)
+    elif point == patella:
+        H[FLEXION, FLEXION] += scale * (vec[0] * d2pos[0] + vec[1] * d2pos[1] + vec[2] * d2pos[2])
+
+
+@njit(cache=True)
+def path_stiffness(dR, d2R, dpos, d2pos, n_femur, tibia_points, seg_start, seg_end, owner, seg_wrap, wrap_center,
+                   wrap_radius, wrap_sense, x, unit, tension, gradient, jac):
+    """Fill ``gradient[e]`` = dL_e/dq (6,) of every element and add -t_e d2L_e/dq2 to ``jac``
+    (the caller adds the rest of d(-t_e dL_e/dq)/dq, -dt_e/dL_e g_e g_e^T).  After
+    ``path_geometry`` at the same pose (static: its ``x`` and ``unit``).  A straight
+    segment's length Hessian in its end points is (I - u u^T) / l on the difference of
+    their motions; a wrapped one's comes from ``wrapped_segment``."""
+    patella = n_femur + tibia_points.shape[0]
+    ja, jb, d, hd = np.empty((3, 6)), np.empty((3, 6)), np.empty((3, 6)), np.empty((3, 6))
+    grad, hess, u = np.empty(3), np.empty((3, 3)), np.empty(3)
+    gradient[:] = 0.0
+    for s in range(seg_start.shape[0]):
+        e, t = owner[s], tension[owner[s]]
+        start, end = seg_start[s], seg_end[s]
+        _end_jacobian(start, n_femur, patella, tibia_points, dR, dpos, ja)
+        _end_jacobian(end, n_femur, patella, tibia_points, dR, dpos, jb)
+        w = seg_wrap[s]
+        if w >= 0:  # one end on the femur, fixed: the other's motion alone
+            tibial, femoral = (start, end) if start >= n_femur else (end, start)
+            wrapped_segment(x[femoral], x[tibial], wrap_center[w], wrap_radius[w], wrap_sense[w], grad, hess)
+            for r in range(3):
+                for c in range(6):
+                    d[r, c] = ja[r, c] + jb[r, c]  # the femoral end's rows are zero
+            _add_end_curvature(tibial, n_femur, patella, tibia_points, d2R, d2pos, grad, -t, jac)
+        else:
+            length = 0.0
+            for r in range(3):
+                u[r] = unit[s, r]
+                length += (x[end, r] - x[start, r]) * u[r]
+            for r in range(3):
+                grad[r] = u[r]
+                for c in range(3):
+                    hess[r, c] = ((1.0 if r == c else 0.0) - u[r] * u[c]) / length
+                for c in range(6):
+                    d[r, c] = jb[r, c] - ja[r, c]
+            _add_end_curvature(end, n_femur, patella, tibia_points, d2R, d2pos, u, -t, jac)
+            _add_end_curvature(start, n_femur, patella, tibia_points, d2R, d2pos, u, t, jac)
+        for a in range(6):
+            gradient[e, a] += d[0, a] * grad[0] + d[1, a] * grad[1] + d[2, a] * grad[2]
+        if t != 0.0:
+            for r in range(3):
+                for a in range(6):
+                    hd[r, a] = hess[r, 0] * d[0, a] + hess[r, 1] * d[1, a] + hess[r, 2] * d[2, a]
+            for a in range(6):
+                for b in range(6):
+                    jac[a, b] -= t * (d[0, a] * hd[0, b] + d[1, a] * hd[1, b] + d[2, a] * hd[2, b])

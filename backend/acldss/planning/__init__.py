@@ -15,12 +15,14 @@ import math
 import time
 
 from ..knee.equilibrium import ConvergenceError
+from ..knee.forces import evaluate
 from ..knee.model import KneeModel, acl_deficient
 from ..knee.names import ACL
 from ..knee.schema import dumps_spec
 from ..parallel import run_all
-from ..protocols.flexion import passive_flexion
+from ..protocols.flexion import flexion_poses
 from ..protocols.lachman import DEFAULT_FORCES_N, MAX_MANUAL_FORCE_N, lachman
+from ..protocols.readout import coordinates_clinical
 from .activities import MAX_FLEXION_DEG
 from .cache import ResultCache
 from .candidates import Candidate, PlanOptions, Pretension
@@ -44,14 +46,17 @@ MID_FORCE_N = 89.0  # the KT-1000's 20 lb reading, reported beside the 134 N one
 
 
 def simulate(knee: KneeModel, lachman_flexion_deg: float) -> Curves:
-    """The curves a candidate is judged by, and the poses the viewer shows."""
-    sweep = passive_flexion(knee, SWEEP_START_DEG, 0.0, 1.0).points
+    """The curves a candidate is judged by, and the poses the viewer shows (read from the
+    sweep's poses as arrays: a point per angle would cost more than the sweep)."""
+    angles, poses = flexion_poses(knee, SWEEP_START_DEG, 0.0, 1.0)
+    sweep = evaluate(knee, poses)
+    coordinates = [coordinates_clinical(q, knee.spec.side) for q in poses]
     test = lachman(knee, lachman_flexion_deg, list(DEFAULT_FORCES_N))
     return Curves(
-        flexion_deg=[p.flexion_deg for p in sweep],
-        strain={name: [p.ligaments[name].strain for p in sweep] for name in knee.bundles.names},
-        force_n={name: [p.ligaments[name].force_n for p in sweep] for name in knee.bundles.names},
-        coordinates={key: [p.coordinates[key] for p in sweep] for key in sweep[0].coordinates},
+        flexion_deg=angles.tolist(),
+        strain={name: sweep.strains[:, e].tolist() for e, name in enumerate(knee.bundles.names)},
+        force_n={name: sweep.tensions[:, e].tolist() for e, name in enumerate(knee.bundles.names)},
+        coordinates={key: [c[key] for c in coordinates] for key in coordinates[0]},
         lachman=LachmanCurve(flexion_deg=lachman_flexion_deg, force_n=list(DEFAULT_FORCES_N),
                              anterior_translation_mm=test.translations_mm()))
 

@@ -26,12 +26,23 @@ class FlexionResult(BaseModel):
 
 
 def passive_flexion(model: KneeModel, start_deg: float = 80.0, stop_deg: float = 0.0, step_deg: float = 1.0) -> FlexionResult:
+    started = time.perf_counter()
+    angles, poses = flexion_poses(model, start_deg, stop_deg, step_deg)
+    points = [FlexionPoint(flexion_deg=float(angle), anterior_translation_mm=state["coordinates"]["anterior_translation_mm"],
+                           internal_rotation_deg=state["coordinates"]["internal_rotation_deg"], **state)
+              for angle, state in zip(angles, knee_states(model, poses), strict=True)]
+    return FlexionResult(elapsed_s=time.perf_counter() - started, points=points)
+
+
+def flexion_poses(model: KneeModel, start_deg: float, stop_deg: float, step_deg: float) -> tuple[np.ndarray,
+                                                                                                   np.ndarray]:
+    """The sweep's angles (deg) and equilibrium poses (N,6), without the read-out (a
+    planner that needs arrays, not points, reads the poses itself)."""
     if step_deg <= 0:
         raise ValueError("step_deg: must be positive")
     for name, value in (("start_deg", start_deg), ("stop_deg", stop_deg)):
         if not -5.0 <= value <= 120.0:
             raise ValueError(f"{name}: must lie between -5 and 120 deg")
-    started = time.perf_counter()
     count = int(round(abs(stop_deg - start_deg) / step_deg)) + 1
     angles = np.linspace(start_deg, stop_deg, count)
     q = equilibrium.unloaded_pose(model, np.radians(angles[0]))
@@ -46,7 +57,4 @@ def passive_flexion(model: KneeModel, start_deg: float = 80.0, stop_deg: float =
                                                                                 np.radians(angle))
         previous = angle
         poses.append(q)
-    points = [FlexionPoint(flexion_deg=float(angle), anterior_translation_mm=state["coordinates"]["anterior_translation_mm"],
-                           internal_rotation_deg=state["coordinates"]["internal_rotation_deg"], **state)
-              for angle, state in zip(angles, knee_states(model, np.array(poses)), strict=True)]
-    return FlexionResult(elapsed_s=time.perf_counter() - started, points=points)
+    return angles, np.array(poses)
