@@ -1,11 +1,13 @@
-"""Forward dynamics: Pinocchio's articulated-body algorithm and a stiff implicit integrator.
+"""Forward dynamics of the tibia on the fixed femur, and the same chain for Pinocchio.
 
-The tibia hangs from the fixed femur on a chain of six 1-DoF joints in the order of
+The tibia hangs from the femur on a chain of six 1-DoF joints in the order of
 ``kinematics.COORDINATES`` (three prismatic along the femur's axes, then revolute about
--z, x, y); only the last body carries mass.  Gravity is Pinocchio's; every other force
-comes from the force kernel (``forces.Workspace``).  Prescribed coordinates (flexion held during a Lachman
-test) are frozen into the chain's joint placements, so the integrated state holds only the
-free coordinates.
+-z, x, y); only the last body carries mass.  ``ForwardSimulation`` integrates the free
+coordinates (held ones, flexion in a Lachman test, stay at their values) with the
+compiled equations of motion and integrator (``integrator.py``), whose per-step Python
+overhead under scipy cost more than the physics.  ``build_pinocchio`` is the same chain
+as a Pinocchio model: the reference the compiled mass matrix and velocity terms are
+tested against, with held coordinates frozen into the joint placements.
 """
 
 from __future__ import annotations
@@ -14,12 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.integrate import solve_ivp
 
+from . import integrator
 from .errors import ConvergenceError
 from .forces import ExternalLoad, Workspace
 from .kinematics import COORDINATES, ROTATION_AXES
 from .model import KneeModel
+from .stiffness import StiffnessWorkspace
 
 
 def _joint(i: int):
@@ -59,25 +62,24 @@ def build_pinocchio(model: KneeModel, held: dict[int, float] | None = None) -> p
 
 @dataclass
 class ForwardSimulation:
-    """A knee with some coordinates held at values; integrates the others."""
+    """A knee with some coordinates held at values; integrates the others (compiled:
+    ``integrator.integrate``)."""
 
     model: KneeModel
     held: dict[int, float]  # coordinate index -> value (rad or m)
     rtol: float = 1e-3  # 0.1 % of a reading: 5 um at 5 mm, far below an arthrometer's 0.3 mm noise
     atol: float = 1e-7  # m, rad, m/s, rad/s: 0.1 um on positions
+    max_steps: int = 200_000
 
     def __post_init__(self):
         self.free = [i for i in range(6) if i not in self.held]
-        q_ref = np.zeros(6)
+        self._free = np.array(self.free, dtype=np.int64)
+        self._q = np.zeros(6)
         for i, value in self.held.items():
-            q_ref[i] = value
-        self.pin_model = build_pinocchio(self.model, self.held)
-        self.pin_data = self.pin_model.createData()
-        self._q = q_ref
+            self._q[i] = value
         self._one = Workspace(self.model, 1)
-        self._batch = Workspace(self.model, 2 * len(self.free) + 1)
-        for ws in (self._one, self._batch):
-            ws.q[:] = q_ref
+        self._stiffness = StiffnessWorkspace(self.model)
+        self._step = 1e-4  # s: each run starts with the step the last one ended on
         self.evaluations = 0
 
     def full_state(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -86,56 +88,36 @@ class ForwardSimulation:
         q[self.free], v[self.free] = x[:n], x[n:]
         return q, v
 
-    def generalized_forces(self, x: np.ndarray, load: ExternalLoad | None) -> np.ndarray:
-        n = len(self.free)
-        ws = self._one
-        ws.q[0, self.free], ws.v[0, self.free] = x[:n], x[n:]
-        self.evaluations += 1
-        return ws.evaluate(True, load, gravity=False)[0, self.free]
+    def _load_arguments(self, load: ExternalLoad | None, final_magnitude_n: float | None):
+        point, direction, magnitude = StiffnessWorkspace.load_arguments(load)
+        return point, direction, magnitude, magnitude if final_magnitude_n is None else float(final_magnitude_n)
 
-    def acceleration(self, x: np.ndarray, load: ExternalLoad | None) -> np.ndarray:
-        n = len(self.free)
-        tau = self.generalized_forces(x, load)
-        return pin.aba(self.pin_model, self.pin_data, x[:n], x[n:], tau)
+    def _inputs(self):
+        ws, m = self._one, self.model
+        return (self.model.n_bundles, ws.q, ws.v, ws.magnitude, ws.scratch, ws.kernel_outputs, ws.arrays,
+                float(m.tibia_mass), m.tibia_com, m.tibia_inertia)
 
-    def _jacobian(self, x: np.ndarray, load: ExternalLoad | None) -> np.ndarray:
-        """d(x')/dx: Pinocchio's ABA derivatives plus M^-1 times the batched finite-difference
-        derivative of the applied forces."""
-        n = len(self.free)
-        h = 1e-7
-        ws = self._batch
-        ws.q[:, self.free], ws.v[:, self.free] = x[:n], x[n:]
-        steps = np.arange(n)
-        ws.q[1 + steps, np.array(self.free)] += h
-        ws.v[1 + n + steps, np.array(self.free)] += h
-        tau = ws.evaluate(True, load, gravity=False)[:, self.free]
-        self.evaluations += 1
-        dtau = (tau[1:] - tau[0]).T / h  # (n, 2n)
-        pin.computeABADerivatives(self.pin_model, self.pin_data, x[:n], x[n:], tau[0])
-        minv = np.triu(self.pin_data.Minv) + np.triu(self.pin_data.Minv, 1).T
-        jac = np.zeros((2 * n, 2 * n))
-        jac[:n, n:] = np.eye(n)
-        jac[n:, :n] = self.pin_data.ddq_dq + minv @ dtau[:, :n]
-        jac[n:, n:] = self.pin_data.ddq_dv + minv @ dtau[:, n:]
-        return jac
+    def derivative(self, x: np.ndarray, load: ExternalLoad | None = None) -> np.ndarray:
+        """x' = (v, a) of the free coordinates under a constant ``load``."""
+        out = np.empty_like(x)
+        integrator.derivative(0.0, np.asarray(x, dtype=float), 0.0, self._free, self._q,
+                              *self._load_arguments(load, None), *self._inputs(), out)
+        return out
 
-    def run(self, x0: np.ndarray, duration: float, load_at=None, method: str = "BDF"):
-        """Integrate for ``duration`` seconds; ``load_at(t)`` gives the external load or None.
-        Returns the final state; raises ConvergenceError if the integrator fails."""
-        n = len(self.free)
-
-        def rhs(t, x):
-            load = load_at(t) if load_at else None
-            return np.concatenate([x[n:], self.acceleration(x, load)])
-
-        def jac(t, x):
-            return self._jacobian(x, load_at(t) if load_at else None)
-
-        implicit = {"jac": jac} if method in ("Radau", "BDF", "LSODA") else {}
-        sol = solve_ivp(rhs, (0.0, duration), x0, method=method, rtol=self.rtol, atol=self.atol, **implicit)
-        if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
-            raise ConvergenceError(f"forward simulation failed: {sol.message}")
-        q, _ = self.full_state(sol.y[:, -1])
+    def run(self, x0: np.ndarray, duration: float, load: ExternalLoad | None = None,
+            final_magnitude_n: float | None = None) -> np.ndarray:
+        """Integrate for ``duration`` seconds under ``load``, its magnitude going linearly to
+        ``final_magnitude_n`` if given.  Returns the final state; raises ConvergenceError if
+        the integrator fails or the knee leaves the joint's range."""
+        status, x, self._step, evaluations = integrator.integrate(
+            np.asarray(x0, dtype=float), float(duration), self._step, self.rtol, self.atol, self.max_steps,
+            self._free, self._q, *self._load_arguments(load, final_magnitude_n), *self._inputs(),
+            self._stiffness.scratch, self._stiffness.outputs)
+        self.evaluations += evaluations
+        if status != integrator.SUCCEEDED or not np.all(np.isfinite(x)):
+            why = "too many steps" if status == integrator.TOO_MANY_STEPS else "the step size fell to nothing"
+            raise ConvergenceError(f"forward simulation failed: {why}")
+        q, _ = self.full_state(x)
         if np.any(q < self.model.lower) or np.any(q > self.model.upper):
             raise ConvergenceError("forward simulation left the joint's range")
-        return sol.y[:, -1]
+        return x

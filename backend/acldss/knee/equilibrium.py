@@ -63,7 +63,7 @@ def _settled(model: KneeModel, q: np.ndarray, load: ExternalLoad | None, free: l
     n = len(sim.free)
     x = np.concatenate([q[sim.free], np.zeros(n)])
     for _ in range(SETTLE_SPANS):
-        x = sim.run(x, SETTLE_SPAN_S, None if load is None else (lambda t: load))
+        x = sim.run(x, SETTLE_SPAN_S, load)
         if np.linalg.norm(x[n:][np.array(sim.free) < 3]) < SETTLED_SPEED_M_S:
             break
     return sim.full_state(x)[0]

@@ -164,9 +164,9 @@ def lachman_dynamic(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAUL
         if force > previous:
             duration = ramp_s * (force - previous) / top
             low = previous
-            x = sim.run(x, duration, lambda t, a=low, d=duration, f=force: lachman_load(model, a + (f - a) * t / d))
+            x = sim.run(x, duration, lachman_load(model, low), final_magnitude_n=force)
             if hold_s > 0:
-                x = _hold(sim, x, hold_s, lambda t, f=force: lachman_load(model, f), settled_speed_mm_s, f"at {force:g} N")
+                x = _hold(sim, x, hold_s, lachman_load(model, force), settled_speed_mm_s, f"at {force:g} N")
         q, _ = sim.full_state(x)
         levels.append((force, q))
         previous = force
@@ -177,12 +177,12 @@ def lachman_dynamic(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAUL
 MAX_HOLDS = 8
 
 
-def _hold(sim, x, hold_s, load_at, limit_mm_s, when):
+def _hold(sim, x, hold_s, load, limit_mm_s, when):
     """Hold the load in spans of ``hold_s`` until the tibia has stopped, as an examiner waits
     for the reading to steady; give up after MAX_HOLDS spans."""
     n = len(sim.free)
     for _ in range(MAX_HOLDS):
-        x = sim.run(x, hold_s, load_at)
+        x = sim.run(x, hold_s, load)
         speed = float(np.linalg.norm(x[n:n + 3]) * 1e3)
         if speed <= limit_mm_s:
             return x
