@@ -79,7 +79,8 @@ def main():
     parser.add_argument("--step", type=float, default=10.0, help="flexion step, deg")
     step = parser.parse_args().step
     knee = load_model()
-    lachman(knee, 25.0, [0, 30])  # compile the kernels before timing
+    lachman(knee, 25.0, [0, 30])  # load the compiled kernels (both solvers') before timing
+    lachman(knee, 25.0, [0, 30], solver="dynamic", hold_s=0.0, settle_s=0.05, ramp_s=0.05)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         compare_lachman("intact", knee, folder)

@@ -133,7 +133,7 @@ def _with_provenance(spec: KneeSpec, generic: KneeSpec, digest: str, result: Fit
     provenance = Provenance(
         acldss_version=version("acldss"), created=datetime.now(UTC).isoformat(timespec="seconds"),
         generic_model_hash=compile_model(generic).content_hash, inputs_hash=digest,
-        solver=f"nlopt LN_BOBYQA, {len(result.starts)} starts, quasi-static Lachman",
+        solver=f"trust-region least squares on exact sensitivities, {len(result.starts)} starts, quasi-static Lachman",
         objective_mm2=result.best.objective, rms_mm=result.rms_mm, posterior=posterior)
     return spec.model_copy(update={"provenance": provenance, "name": f"{spec.name}; {label}"})
 

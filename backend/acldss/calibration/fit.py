@@ -3,11 +3,13 @@
 Each parameter is searched in the unit interval: stiffness log-uniformly over 0.5-2 x its
 value in the personalised knee (Table 3.2, scaled), reference strain linearly over
 -0.40...0.15 (a box that holds every bundle of the generic knee, whose strains run from
--0.25 to +0.06, with room on both sides).  nlopt's BOBYQA minimises eq. 3.7, the sum of
-squared differences between the simulated (quasi-static) and measured anterior
-translations, from the starting knee and from scrambled-Sobol points, each start in its
-own process.  A simulation that does
-not converge scores a penalty and the search moves away from it.
+-0.25 to +0.06, with room on both sides).  scipy's bounded trust-region least squares
+('trf') minimises eq. 3.7, the sum of squared differences between the simulated
+(quasi-static) and measured anterior translations, with the residuals' exact Jacobian (the
+curve's sensitivities at the equilibria each evaluation solves, ``sensitivity.py``), from
+the starting knee and from scrambled-Sobol points (spread over the box, so that the
+starts do not all fall into the prior's basin), each start in its own process.  A
+simulation that does not converge scores a penalty and the search moves away from it.
 
 Prior: a Lachman curve at one flexion angle cannot tell the bundles apart (many
 parameter sets fit within the measurement noise, with different ligaments doing the
@@ -22,7 +24,7 @@ Where the data are silent a parameter stays at its prior; where they speak, they
 eq. 3.7's value is reported on its own.
 
 Identifiability: from the curvature of J at the optimum (the Laplace approximation of
-the posterior, with the curve's Jacobian by finite differences), each parameter's
+the posterior, with the curve's exact sensitivities), each parameter's
 standard deviation; a parameter is flagged unidentifiable unless two standard deviations
 fit within 15 % of its value (stiffness) or 15 % of the strain range, and unless the
 near-optimal starts (within 10 % of the best objective) agree on it as closely.
@@ -37,8 +39,8 @@ from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from functools import cached_property
 
-import nlopt
 import numpy as np
+from scipy.optimize import least_squares
 from scipy.stats import qmc
 
 from ..knee.equilibrium import ConvergenceError
@@ -46,6 +48,7 @@ from ..knee.model import KneeModel, with_bundle_parameters
 from ..knee.schema import Posterior
 from ..parallel import Cancelled, process_context
 from ..protocols.lachman import anterior_translation_mm, lachman_poses
+from .sensitivity import curve_sensitivities
 
 STRAIN_RANGE = (-0.40, 0.15)
 STIFFNESS_FACTORS = (0.5, 2.0)
@@ -54,7 +57,6 @@ NEAR_OPTIMAL = 1.10
 NOISE_MM = 0.3
 PRIOR_SD = 0.25  # of each unit search range
 PRIOR_WEIGHT = (NOISE_MM / PRIOR_SD) ** 2  # mm^2 per unit^2
-FD_STEP_U = 1e-3
 # 15 % of a stiffness, or of the strain range, in unit search coordinates
 TOLERANCE_K = np.log(1.15) / np.log(STIFFNESS_FACTORS[1] / STIFFNESS_FACTORS[0])
 TOLERANCE_STRAIN = 0.15
@@ -109,6 +111,13 @@ class FitProblem:
         us = (strain - STRAIN_RANGE[0]) / (STRAIN_RANGE[1] - STRAIN_RANGE[0])
         return np.clip(np.concatenate([uk, us]), 0.0, 1.0)
 
+    def parameter_rates(self, u: np.ndarray) -> np.ndarray:
+        """d(stiffness_n, reference_strain)/du: the search coordinates' chain-rule factors."""
+        n = len(self.bundles)
+        k, _ = self.parameters(u)
+        low, high = STIFFNESS_FACTORS
+        return np.concatenate([k * np.log(high / low), np.full(n, STRAIN_RANGE[1] - STRAIN_RANGE[0])])
+
     def knee(self, u: np.ndarray) -> KneeModel:
         return with_bundle_parameters(self.model, self.bundles, *self.parameters(u))
 
@@ -130,6 +139,7 @@ class CurveSimulator:
         self.guess = None
         self.evaluations = 0
         self.failures = 0
+        self._last: tuple | None = None  # (u, knee) of the last curve that converged
 
     def __call__(self, u: np.ndarray) -> np.ndarray | None:
         p = self.problem
@@ -139,14 +149,28 @@ class CurveSimulator:
             q0, poses = lachman_poses(knee, p.flexion_deg, list(p.forces_n), self.guess)
         except ConvergenceError:
             self.failures += 1
+            self._last = None
             return None
         self.guess = (q0, poses)
+        self._last = (np.array(u, dtype=float), knee)
         return np.array([anterior_translation_mm(knee, q0, q) for q in poses])
 
     def residual(self, u: np.ndarray) -> np.ndarray:
         curve = self(u)
         measured = np.array(self.problem.measured_mm)
         return np.full(len(measured), PENALTY_MM) if curve is None else curve - measured
+
+    def jacobian(self, u: np.ndarray) -> np.ndarray:
+        """d(curve)/du at ``u`` (levels x parameters), from the equilibria of the last call
+        (``sensitivity.curve_sensitivities``); zero where that call did not converge."""
+        p = self.problem
+        if self._last is None or not np.array_equal(self._last[0], u):
+            self(u)
+        if self._last is None:
+            return np.zeros((len(p.forces_n), p.n_parameters))
+        knee = self._last[1]
+        physical = curve_sensitivities(knee, p.bundles, p.forces_n, *self.guess)
+        return physical * p.parameter_rates(u)[None, :]
 
 
 @dataclass
@@ -167,42 +191,44 @@ def _init_worker(cancel, counter):
     _worker["cancel"], _worker["counter"] = cancel, counter
 
 
+class _Stopped(Exception):
+    """Raised out of the search's residual when the fit is cancelled or out of time."""
+
+
 def run_start(problem: FitProblem, u0: np.ndarray) -> StartResult:
-    """One BOBYQA search from ``u0`` (in a worker process, or here)."""
+    """One bounded trust-region least-squares search from ``u0`` (in a worker process, or
+    here), on the residuals (simulated - measured, and the prior's sqrt(weight) (u - prior))
+    with their exact Jacobian: the curve's sensitivities at the equilibria just solved."""
     simulator = CurveSimulator(problem)
     cancel, counter = _worker.get("cancel"), _worker.get("counter")
     best = {"f": np.inf, "u": np.array(u0, dtype=float)}
+    prior, root = problem.prior, np.sqrt(PRIOR_WEIGHT)
+    deadline = time.perf_counter() + problem.time_limit_s
 
-    prior = problem.prior
-
-    def objective(u, grad):
+    def residuals(u):
         if cancel is not None and cancel.is_set():
-            raise nlopt.ForcedStop
-        f = float(np.sum(simulator.residual(u) ** 2) + PRIOR_WEIGHT * np.sum((u - prior) ** 2))
+            raise _Stopped("cancelled")
+        if time.perf_counter() > deadline:
+            raise _Stopped("time limit")
+        r = np.concatenate([simulator.residual(u), root * (u - prior)])
         if counter is not None:
             with counter.get_lock():
                 counter.value += 1
+        f = float(r @ r)
         if f < best["f"]:
             best["f"], best["u"] = f, np.array(u)
-        return f
+        return r
 
-    opt = nlopt.opt(nlopt.LN_BOBYQA, problem.n_parameters)
-    opt.set_lower_bounds(np.zeros(problem.n_parameters))
-    opt.set_upper_bounds(np.ones(problem.n_parameters))
-    opt.set_min_objective(objective)
-    opt.set_initial_step(0.1)
-    opt.set_ftol_abs(1e-4)  # mm^2: a hundredth of a (0.1 mm)^2 misfit
-    opt.set_xtol_rel(1e-4)
-    opt.set_maxeval(problem.max_evaluations)
-    opt.set_maxtime(problem.time_limit_s)
+    def jacobian(u):
+        return np.vstack([simulator.jacobian(u), root * np.eye(problem.n_parameters)])
+
     try:
-        opt.optimize(np.array(u0, dtype=float))
-        stop = {nlopt.MAXEVAL_REACHED: "evaluation limit", nlopt.MAXTIME_REACHED: "time limit"}.get(
-            opt.last_optimize_result(), "converged")
-    except nlopt.ForcedStop:
-        stop = "cancelled"
-    except nlopt.RoundoffLimited:
-        stop = "roundoff limited"
+        found = least_squares(residuals, np.clip(np.array(u0, dtype=float), 0.0, 1.0), jac=jacobian,
+                              bounds=(0.0, 1.0), method="trf", ftol=1e-6, xtol=1e-5, gtol=1e-8,
+                              max_nfev=problem.max_evaluations)
+        stop = "evaluation limit" if found.status == 0 else "converged"
+    except _Stopped as why:
+        stop = str(why)
     return StartResult(np.array(u0), best["u"], best["f"], simulator.evaluations, simulator.failures, stop)
 
 
@@ -275,17 +301,10 @@ class FitResult:
     @cached_property
     def covariance(self) -> np.ndarray:
         """The Laplace posterior's covariance over the search coordinates (0-1 units): the
-        inverse of the misfit's Gauss-Newton Hessian plus the prior's."""
-        p, u = self.problem, self.best.u
-        simulator = CurveSimulator(p)
-        simulator(u)
-        jacobian = np.empty((len(p.measured_mm), p.n_parameters))
-        for j in range(p.n_parameters):
-            step = FD_STEP_U if u[j] + FD_STEP_U <= 1.0 else -FD_STEP_U
-            shifted = u.copy()
-            shifted[j] += step
-            curve = simulator(shifted)
-            jacobian[:, j] = 0.0 if curve is None else (curve - self.fitted_mm) / step
+        inverse of the misfit's Gauss-Newton Hessian (the curve's exact sensitivities)
+        plus the prior's."""
+        p = self.problem
+        jacobian = CurveSimulator(p).jacobian(self.best.u)
         hessian = jacobian.T @ jacobian / NOISE_MM ** 2 + np.eye(p.n_parameters) / PRIOR_SD ** 2
         return np.linalg.inv(hessian)
 

@@ -105,6 +105,13 @@ def face_pressure(depth, modulus, thickness, nonlinear):
 
 
 @njit(cache=True)
+def _clear_of(cell_center, cell_radius, sphere_center, sphere_radius):
+    """Whether a cell's bounding sphere lies outside the condyle's: none of its faces touch."""
+    gx, gy, gz = cell_center[0] - sphere_center[0], cell_center[1] - sphere_center[1], cell_center[2] - sphere_center[2]
+    return np.sqrt(gx * gx + gy * gy + gz * gz) - cell_radius >= sphere_radius
+
+
+@njit(cache=True)
 def contact_wrench(R, p, lin, omega, moving, every_face, centroids, areas, compartment, cell_faces, cell_start,
                    cell_center, cell_radius, cell_compartment, sphere_centers, radii, modulus, thickness,
                    nonlinear, dissipation, depth, pressure, force, moment):
@@ -134,8 +141,7 @@ def contact_wrench(R, p, lin, omega, moving, every_face, centroids, areas, compa
     for cell in range(cell_start.shape[0] - 1):
         k = cell_compartment[cell]
         s = centers[k]
-        gx, gy, gz = cell_center[cell, 0] - s[0], cell_center[cell, 1] - s[1], cell_center[cell, 2] - s[2]
-        if not every_face and np.sqrt(gx * gx + gy * gy + gz * gz) - cell_radius[cell] >= radii[k]:
+        if not every_face and _clear_of(cell_center[cell], cell_radius[cell], centers[k], radii[k]):
             continue
         for index in range(cell_start[cell], cell_start[cell + 1]):
             f = cell_faces[index]
@@ -209,8 +215,7 @@ def contact_stiffness(R, p, dR, d2R, centroids, areas, cell_faces, cell_start, c
     for cell in range(cell_start.shape[0] - 1):
         k = cell_compartment[cell]
         s = centers[k]
-        gx, gy, gz = cell_center[cell, 0] - s[0], cell_center[cell, 1] - s[1], cell_center[cell, 2] - s[2]
-        if np.sqrt(gx * gx + gy * gy + gz * gz) - cell_radius[cell] >= radii[k]:
+        if _clear_of(cell_center[cell], cell_radius[cell], s, radii[k]):
             continue
         for index in range(cell_start[cell], cell_start[cell + 1]):
             f = cell_faces[index]

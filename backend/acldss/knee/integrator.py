@@ -96,10 +96,13 @@ def derivative(t, x, duration, free, q_ref, point, direction, magnitude0, magnit
 @njit(cache=True)
 def _jacobian(t, x, f0, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles, q, v, magnitude,
               scratch, outputs, arrays, mass, com, inertia, stiff_scratch, stiff_outputs):
-    """d(x')/dx: the position block M^-1 d(tau)/dq from the exact static stiffness (the
-    damping's and the inertia's dependence on position left out: this matrix only steers
-    Newton), the velocity block by forward differences in the rates."""
+    """d(x')/dx, with x' itself into ``f0``: the position block M^-1 d(tau)/dq from the
+    exact static stiffness (the damping's and the inertia's dependence on position left
+    out: this matrix only steers Newton), the velocity block by forward differences in the
+    rates.  Costs n + 2 force evaluations."""
     n = free.shape[0]
+    derivative(t, x, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles, q, v, magnitude,
+               scratch, outputs, arrays, mass, com, inertia, f0)
     jac = np.zeros((2 * n, 2 * n))
     for i in range(n):
         jac[i, n + i] = 1.0
@@ -148,12 +151,9 @@ def integrate(x0, duration, h0, rtol, atol, max_steps, free, q_ref, point, direc
     m = x0.shape[0]
     y, t, h = x0.copy(), 0.0, min(h0, duration)
     f, k1, k2 = np.empty(m), np.empty(m), np.empty(m)
-    derivative(t, y, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles, q, v, magnitude,
-               scratch, outputs, arrays, mass, com, inertia, f)
-    evaluations = 1
     jac = _jacobian(t, y, f, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles, q, v,
                     magnitude, scratch, outputs, arrays, mass, com, inertia, stiff_scratch, stiff_outputs)
-    evaluations += free.shape[0] + 1
+    evaluations = free.shape[0] + 2
     fresh = True
     last_h, theta = h, 0.5  # theta: Newton's last contraction rate
     have_slope = False  # k2 of the last step: the slope at y, for stage 1's predictor
@@ -204,8 +204,6 @@ def integrate(x0, duration, h0, rtol, atol, max_steps, free, q_ref, point, direc
                 k[i] = (stage[i] - known[i]) / (h * GAMMA)
         if not ok:  # Newton failed: a fresh Jacobian first, then a smaller step
             if not fresh:
-                derivative(t, y, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles, q, v,
-                           magnitude, scratch, outputs, arrays, mass, com, inertia, f)
                 jac = _jacobian(t, y, f, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles,
                                 q, v, magnitude, scratch, outputs, arrays, mass, com, inertia, stiff_scratch,
                                 stiff_outputs)
@@ -227,8 +225,6 @@ def integrate(x0, duration, h0, rtol, atol, max_steps, free, q_ref, point, direc
             last_h = h
             fresh = False
             if slow:  # Newton needed many iterations: the Jacobian has gone stale
-                derivative(t, y, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles, q, v,
-                           magnitude, scratch, outputs, arrays, mass, com, inertia, f)
                 jac = _jacobian(t, y, f, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles,
                                 q, v, magnitude, scratch, outputs, arrays, mass, com, inertia, stiff_scratch,
                                 stiff_outputs)
