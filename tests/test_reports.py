@@ -45,7 +45,8 @@ def test_a_report_reads_back(curve, tmp_path):
     assert "P000" in text and row.recommended_candidate in text
     assert "not a validated clinical device" in text and "Table 3.4" in text
     html = (tmp_path / "P000.html").read_text()
-    assert row.recommended_candidate in html and html.count("data:image/svg+xml") == 4
+    assert row.recommended_candidate in html and html.count("data:image/svg+xml") == 3  # the plots
+    assert html.count("<table>") == 3 and "Table 3.4 grid" in html  # the tables as text, not images
 
 
 def test_a_batch_reports_the_good_and_explains_the_bad(curve, tmp_path):

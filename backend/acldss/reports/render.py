@@ -51,43 +51,52 @@ def _wrap(text, width):
     return out + [line] if line or not out else out
 
 
-def _table(ax, header, rows, title):
+def _table(ax, table):
+    """A table as one block of monospaced text, its columns padded to their widest entry:
+    a matplotlib Table lays out every cell on its own and cost half the PDF's time."""
+    title, header, rows = table
     ax.axis("off")
     ax.set_title(title, fontsize=10, loc="left")
-    t = ax.table(cellText=rows, colLabels=header, loc="upper left", cellLoc="left")
-    t.auto_set_font_size(False)
-    t.set_fontsize(7)
-    t.scale(1.0, 1.2)
+    cells = [[str(v) for v in row] for row in [header, *rows]]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(header))]
+    lines = ["  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)) for row in cells]
+    lines.insert(1, "-" * len(lines[0]))
+    ax.text(0.0, 1.0, "\n".join(lines), family="DejaVu Sans Mono", fontsize=7, va="top", transform=ax.transAxes)
 
 
-def _figures(c: ReportContent):
-    """(title, figure) pairs: the plots and the tables, in page order."""
+def _tables(c: ReportContent) -> dict[str, tuple[str, list[str], list[list]]]:
+    """(title, header, rows) of the report's three tables: the PDF draws them on its pages,
+    the HTML page writes them as tables (text a reader can select, and far cheaper than
+    an image of a table)."""
+    flagged = set(c.calibration.unidentifiable)
+    parameters = [[b, f"{p.stiffness_n:.0f}{' *' if f'{b}.stiffness_n' in flagged else ''}",
+                   f"{p.reference_strain:.3f}{' *' if f'{b}.reference_strain' in flagged else ''}"]
+                  for b, p in c.calibration.parameters.items()]
+    top = [[t.rank, t.id, f"{t.strain_error:.2f}", f"{t.difference_from_intact_mm:+.1f}", t.ikdc_grade,
+            f"{t.gait_peak_graft_strain * 100:.1f} %"] for t in c.top]
+    grid = [[f"[{r.tibial_offset_mm[0]:+.1f}, {r.tibial_offset_mm[1]:+.1f}]"] +
+            ["—" if r.errors[k] is None else f"{r.errors[k]:.2f}" for k in COLUMNS] for r in c.table_3_4.rows]
+    return {
+        "parameters": ("Fitted parameters (* not identifiable from the test: read nothing into it)",
+                       ["bundle", "stiffness (N/strain)", "reference strain"], parameters),
+        "top": (f"Top candidates; recommended: {c.recommended}",
+                ["rank", "candidate", "strain error", "134 N vs intact (mm)", "IKDC", "gait peak graft strain"], top),
+        "grid": (f"Table 3.4 grid ({c.table_3_4.setting})", ["offset mm"] + COLUMNS, grid),
+    }
+
+
+def _calibration_plot(ax, c: ReportContent):
     cal = c.calibration
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=A4, gridspec_kw={"height_ratios": [1, 1.3]})
     forces = [p.force_n for p in cal.points]
-    ax1.plot([p.measured_mm for p in cal.points], forces, "o", label="measured")
-    ax1.plot([p.fitted_mm for p in cal.points], forces, "-", label="fitted")
-    ax1.set(xlabel="anterior translation (mm)", ylabel="force (N)", title=f"Calibration fit: RMS {cal.rms_mm:.2f} mm")
-    ax1.legend()
-    flagged = set(cal.unidentifiable)
-    rows = [[b, f"{p.stiffness_n:.0f}{' *' if f'{b}.stiffness_n' in flagged else ''}",
-             f"{p.reference_strain:.3f}{' *' if f'{b}.reference_strain' in flagged else ''}"]
-            for b, p in cal.parameters.items()]
-    _table(ax2, ["bundle", "stiffness (N/strain)", "reference strain"], rows,
-           "Fitted parameters (* not identifiable from the test: read nothing into it)")
-    yield "calibration", fig
+    ax.plot([p.measured_mm for p in cal.points], forces, "o", label="measured")
+    ax.plot([p.fitted_mm for p in cal.points], forces, "-", label="fitted")
+    ax.set(xlabel="anterior translation (mm)", ylabel="force (N)", title=f"Calibration fit: RMS {cal.rms_mm:.2f} mm")
+    ax.legend()
 
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=A4)
-    rows = [[t.rank, t.id, f"{t.strain_error:.2f}", f"{t.difference_from_intact_mm:+.1f}", t.ikdc_grade,
-             f"{t.gait_peak_graft_strain * 100:.1f} %"] for t in c.top]
-    _table(ax1, ["rank", "candidate", "strain error", "134 N vs intact (mm)", "IKDC", "gait peak graft strain"], rows,
-           f"Top candidates; recommended: {c.recommended}")
-    cells = [[f"[{r.tibial_offset_mm[0]:+.1f}, {r.tibial_offset_mm[1]:+.1f}]"] +
-             ["—" if r.errors[k] is None else f"{r.errors[k]:.2f}" for k in COLUMNS] for r in c.table_3_4.rows]
-    _table(ax2, ["offset mm"] + COLUMNS, cells, f"Table 3.4 grid ({c.table_3_4.setting})")
-    yield "candidates", fig
 
-    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=A4)
+def _curves_figure(c: ReportContent, size):
+    # fixed spacing, not tight_layout: measuring every label to place the axes cost a sixth of the PDF
+    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=size, gridspec_kw={"hspace": 0.5})
     cv = c.curves
     ax1.plot(cv.flexion_deg, cv.graft_AM, label=f"graft AM ({c.recommended})")
     ax1.plot(cv.flexion_deg, cv.intact_aACL, "--", label="intact aACL")
@@ -108,15 +117,27 @@ def _figures(c: ReportContent):
     ax3.set_xticks(x + 0.2, names)
     ax3.set(ylabel="peak strain", title="Activity strains of the other ligaments")
     ax3.legend(fontsize=7)
-    fig.tight_layout()
-    yield "curves", fig
-
-    yield "graft in 3D", _graft_3d(c)
+    return fig
 
 
-def _graft_3d(c: ReportContent):
+def _pdf_pages(c: ReportContent):
+    """The PDF's figure pages after the summary: plots and tables together."""
+    tables = _tables(c)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=A4, gridspec_kw={"height_ratios": [1, 1.3]})
+    _calibration_plot(ax1, c)
+    _table(ax2, tables["parameters"])
+    yield fig
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=A4)
+    _table(ax1, tables["top"])
+    _table(ax2, tables["grid"])
+    yield fig
+    yield _curves_figure(c, A4)
+    yield _graft_3d(c, A4)
+
+
+def _graft_3d(c: ReportContent, size):
     intact = compile_model(loads_spec(c.knees["intact"]))
-    fig = plt.figure(figsize=A4)
+    fig = plt.figure(figsize=size)
     ax = fig.add_subplot(projection="3d")
     kept = set(c.kept_native)
     for b in intact.spec.ligaments:
@@ -155,31 +176,57 @@ def _summary_lines(c: ReportContent) -> list[str]:
     return lines
 
 
+WEB = (8.0, 5.0)  # a figure's size on the HTML page (in)
+
+
 def write_pdf(content: ReportContent, path: str | Path) -> Path:
+    """The PDF, written beside ``path`` and moved into place: a reader never sees half a file."""
     path = Path(path)
     temporary = path.with_suffix(".pdf.tmp")
     with PdfPages(temporary, metadata={"Title": f"acldss report {content.code}", "CreationDate": None}) as pdf:
         _text_page(pdf, f"ACL reconstruction plan — patient {content.code}", _summary_lines(content))
-        for _, fig in _figures(content):
+        for fig in _pdf_pages(content):
             pdf.savefig(fig)
             plt.close(fig)
     temporary.replace(path)
     return path
 
 
+def _svg(fig) -> str:
+    buffer = io.StringIO()
+    fig.savefig(buffer, format="svg", metadata={"Date": None})
+    plt.close(fig)
+    return base64.b64encode(buffer.getvalue().encode()).decode()
+
+
+def _html_table(table) -> str:
+    title, header, rows = table
+    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in row) + "</tr>" for row in rows)
+    return f"<table><caption>{html.escape(title)}</caption><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _html_parts(content: ReportContent) -> list[str]:
+    tables = _tables(content)
+    fig, ax = plt.subplots(figsize=WEB)
+    _calibration_plot(ax, content)
+    figures = {"calibration": fig, "curves": _curves_figure(content, (8.0, 10.0)),
+               "graft in 3D": _graft_3d(content, (8.0, 8.0))}
+    images = {title: f"<h2>{html.escape(title)}</h2><img alt='{html.escape(title)}' "
+                     f"src='data:image/svg+xml;base64,{_svg(fig)}'>" for title, fig in figures.items()}
+    return [images["calibration"], _html_table(tables["parameters"]), "<h2>candidates</h2>",
+            _html_table(tables["top"]), _html_table(tables["grid"]), images["curves"], images["graft in 3D"]]
+
+
 def write_html(content: ReportContent, path: str | Path) -> Path:
     parts = [f"<!doctype html><meta charset='utf-8'><title>acldss report {html.escape(content.code)}</title>",
+             "<style>table{border-collapse:collapse;font:13px sans-serif;margin:1em 0}"
+             "td,th{border:1px solid #ccc;padding:2px 6px;text-align:left}caption{text-align:left;font-weight:bold}"
+             "</style>",
              f"<h1>ACL reconstruction plan — patient {html.escape(content.code)}</h1>"]
     parts += [f"<p>{html.escape(line)}</p>" for line in _summary_lines(content)]
-    for title, fig in _figures(content):
-        buffer = io.StringIO()
-        fig.savefig(buffer, format="svg", metadata={"Date": None})
-        plt.close(fig)
-        parts.append(f"<h2>{html.escape(title)}</h2>"
-                     f"<img alt='{html.escape(title)}' src='data:image/svg+xml;base64,"
-                     f"{base64.b64encode(buffer.getvalue().encode()).decode()}'>")
     path = Path(path)
-    path.write_text("\n".join(parts))
+    path.write_text("\n".join(parts + _html_parts(content)))
     return path
 
 
