@@ -56,8 +56,10 @@ def test_a_killed_worker_loses_no_job(bare):
 
 def test_two_workers_never_run_a_job_twice(bare):
     client, pid = setup_patient(bare)
-    urls = [client.post(f"/api/v1/patients/{pid}/simulations", json={"model": "generic", "forces_n": [0, 89]})
-            .json()["status_url"] for _ in range(30)]
+    # calibrations, not single simulations: each takes long enough that the first worker cannot
+    # drain the queue before the second has started
+    urls = [client.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 4, "seed": i}).json()["status_url"]
+            for i in range(16)]
     bare.start("worker", "--workers", "1")
     bare.start("worker", "--workers", "1")
     jobs = [wait_for(client, url) for url in urls]
@@ -65,7 +67,7 @@ def test_two_workers_never_run_a_job_twice(bare):
     assert all(j["attempts"] == 1 for j in jobs)  # every claim is an execution: one each
     engine = database(bare)
     with engine.connect() as connection:
-        assert connection.scalar(select(func.count()).select_from(Result)) == 30
+        assert connection.scalar(select(func.count()).select_from(Result)) == 16
         workers = connection.scalars(select(Job.worker_id)).all()
     engine.dispose()
     assert len({w.rsplit(":", 1)[0] for w in workers}) == 2  # both workers took jobs

@@ -18,6 +18,10 @@ oauth2 = OAuth2PasswordBearer(tokenUrl="/api/v1/auth/token", auto_error=False)
 
 
 async def db() -> AsyncIterator[Session]:
+    """A session per request, committed when the handler returns and before the answer is
+    sent (``scope="function"`` where it is depended on): a client told "done" finds the
+    rows, the audit entry and the token's last use written, and a failed commit is the
+    request's error, not a silent loss after a success."""
     session = new_session()
     try:
         yield session
@@ -32,7 +36,8 @@ async def db() -> AsyncIterator[Session]:
 LAST_USED_EVERY_S = 60  # a token's last use is recorded to the minute: one write a minute, not one a request
 
 
-async def credential(token: str | None = Depends(oauth2), session: Session = Depends(db)) -> tuple[User, Token]:
+async def credential(token: str | None = Depends(oauth2), session: Session = Depends(db, scope="function")) \
+        -> tuple[User, Token]:
     """The user and the token presented, looked up on every request (one indexed join, no
     cache), so that a logout, a deleted key or a disabled user is refused at once by every
     API process."""
@@ -58,7 +63,7 @@ async def current_user(found: tuple[User, Token] = Depends(credential)) -> User:
     return found[0]
 
 
-SessionDep = Annotated[Session, Depends(db)]
+SessionDep = Annotated[Session, Depends(db, scope="function")]
 CurrentUser = Annotated[User, Depends(current_user)]
 Presented = Annotated[tuple[User, Token], Depends(credential)]
 

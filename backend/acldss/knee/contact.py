@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -25,6 +26,25 @@ CELLS_PER_SIDE = 6
 def foundation_modulus(youngs_modulus, poisson_ratio):
     nu = poisson_ratio
     return (1.0 - nu) * youngs_modulus / ((1.0 + nu) * (1.0 - 2.0 * nu))
+
+
+class ContactArrays(NamedTuple):
+    """What the compiled contact kernels read of a ``ContactSurface``."""
+
+    centroids: np.ndarray  # (F,3) tibia frame, m
+    areas: np.ndarray  # (F,) m^2
+    compartment: np.ndarray  # (F,) int: the condyle each face meets
+    cell_faces: np.ndarray  # faces in cell order
+    cell_start: np.ndarray  # (C+1,) int: each cell's first entry in cell_faces
+    cell_center: np.ndarray  # (C,3) the cell's bounding sphere, tibia frame
+    cell_radius: np.ndarray  # (C,)
+    cell_compartment: np.ndarray  # (C,) int
+    sphere_centers: np.ndarray  # (K,3) condyle centres, femur frame
+    radii: np.ndarray  # (K,) m
+    modulus: np.ndarray  # (F,) Pa: each face's foundation modulus
+    thickness: np.ndarray  # (F,) m
+    nonlinear: bool
+    dissipation: float  # s/m
 
 
 @dataclass(frozen=True)
@@ -42,11 +62,11 @@ class ContactSurface:
     face_thickness: np.ndarray  # (F,) h of each face's foundation
 
     @cached_property
-    def arrays(self) -> tuple:
-        """What the compiled kernel reads, in the order ``contact_wrench`` takes it."""
-        return (self.centroids, self.areas, self.compartment.astype(np.int64), *self._cells(),
-                self.sphere_centers, self.sphere_radii, self.face_modulus, self.face_thickness,
-                bool(self.nonlinear), float(self.dissipation))
+    def arrays(self) -> ContactArrays:
+        """What the compiled kernels read."""
+        return ContactArrays(self.centroids, self.areas, self.compartment.astype(np.int64), *self._cells(),
+                             self.sphere_centers, self.sphere_radii, self.face_modulus, self.face_thickness,
+                             bool(self.nonlinear), float(self.dissipation))
 
     def _cells(self, per_side: int = CELLS_PER_SIDE):
         """Faces grouped into a per_side x per_side grid per compartment (in the plateau's
@@ -80,7 +100,7 @@ class ContactSurface:
         b = pose.p.shape[0]
         moving = v is not None
         v = np.zeros((b, 6)) if v is None else np.atleast_2d(v)
-        return ContactState(*_contact_batch(pose.R, pose.p, pose.axes, v, moving, True, *self.arrays))
+        return ContactState(*_contact_batch(pose.R, pose.p, pose.axes, v, moving, True, self.arrays))
 
     def energy(self, depth: np.ndarray) -> np.ndarray:
         """Stored energy (J) for per-face depths (B,F)."""
@@ -112,14 +132,16 @@ def _clear_of(cell_center, cell_radius, sphere_center, sphere_radius):
 
 
 @njit(cache=True)
-def contact_wrench(R, p, lin, omega, moving, every_face, centroids, areas, compartment, cell_faces, cell_start,
-                   cell_center, cell_radius, cell_compartment, sphere_centers, radii, modulus, thickness,
-                   nonlinear, dissipation, depth, pressure, force, moment):
+def contact_wrench(R, p, lin, omega, moving, every_face, c, depth, pressure, force, moment):
     """Force and moment (about the tibia origin, femur frame) of all faces on the tibia.
     With ``every_face`` it fills every face's ``depth`` and ``pressure``; without, it skips
     the cells that cannot touch the condyle and leaves their faces' entries unset (the
     solvers need only the wrench).  Worked in the tibia frame, where the faces are fixed
-    and only the sphere centres (and their velocities) move."""
+    and only the sphere centres (and their velocities) move.  ``c``: the ``ContactArrays``."""
+    centroids, areas, cell_faces, cell_start = c.centroids, c.areas, c.cell_faces, c.cell_start
+    cell_center, cell_radius, cell_compartment = c.cell_center, c.cell_radius, c.cell_compartment
+    sphere_centers, radii, modulus, thickness = c.sphere_centers, c.radii, c.modulus, c.thickness
+    nonlinear, dissipation = c.nonlinear, c.dissipation
     n_k = radii.shape[0]
     centers = np.zeros((n_k, 3))
     center_vel = np.zeros((n_k, 3))
@@ -172,17 +194,13 @@ def contact_wrench(R, p, lin, omega, moving, every_face, centroids, areas, compa
 
 
 @njit(cache=True)
-def _contact_batch(R, p, axes, v, moving, every_face, centroids, areas, compartment, cell_faces, cell_start,
-                   cell_center, cell_radius, cell_compartment, sphere_centers, radii, modulus, thickness,
-                   nonlinear, dissipation):
-    b, n_f = p.shape[0], areas.shape[0]
+def _contact_batch(R, p, axes, v, moving, every_face, c):
+    b, n_f = p.shape[0], c.areas.shape[0]
     force, moment = np.zeros((b, 3)), np.zeros((b, 3))
     depth, pressure = np.empty((b, n_f)), np.empty((b, n_f))
     for i in range(b):
         omega = axes[i].T @ v[i, 3:]
-        contact_wrench(R[i], p[i], v[i, :3], omega, moving, every_face, centroids, areas, compartment,
-                       cell_faces, cell_start, cell_center, cell_radius, cell_compartment, sphere_centers, radii,
-                       modulus, thickness, nonlinear, dissipation, depth[i], pressure[i], force[i], moment[i])
+        contact_wrench(R[i], p[i], v[i, :3], omega, moving, every_face, c, depth[i], pressure[i], force[i], moment[i])
     return force, moment, depth, pressure
 
 
@@ -197,13 +215,15 @@ def face_pressure_slope(depth, modulus, thickness, nonlinear):
 
 
 @njit(cache=True)
-def contact_stiffness(R, p, dR, d2R, centroids, areas, cell_faces, cell_start, cell_center, cell_radius,
-                      cell_compartment, sphere_centers, radii, modulus, thickness, nonlinear, tau, jac):
+def contact_stiffness(R, p, dR, d2R, c, tau, jac):
     """Add the static contact's generalised forces to ``tau`` and their Jacobian to ``jac``.
     The energy depends on the pose only through each condyle centre s = R^T (S - p) in the
     tibia frame, and dV/ds is the force F the faces take (sum of w (c - s)); so
     tau = -(ds/dq)^T F and dtau/dq = -(ds/dq)^T (dF/ds) (ds/dq) - F . d2s/dq2, where
     dF/ds = sum A [(p' + p / dist) n n^T - (p / dist) I] over the faces in contact."""
+    centroids, areas, cell_faces, cell_start = c.centroids, c.areas, c.cell_faces, c.cell_start
+    cell_center, cell_radius, cell_compartment = c.cell_center, c.cell_radius, c.cell_compartment
+    sphere_centers, radii, modulus, thickness, nonlinear = c.sphere_centers, c.radii, c.modulus, c.thickness, c.nonlinear
     n_k = radii.shape[0]
     centers, forces, stiff = np.zeros((n_k, 3)), np.zeros((n_k, 3)), np.zeros((n_k, 3, 3))
     arm = np.empty((n_k, 3))

@@ -92,16 +92,12 @@ class ForwardSimulation:
         point, direction, magnitude = StiffnessWorkspace.load_arguments(load)
         return point, direction, magnitude, magnitude if final_magnitude_n is None else float(final_magnitude_n)
 
-    def _inputs(self):
-        ws, m = self._one, self.model
-        return (self.model.n_bundles, ws.q, ws.v, ws.magnitude, ws.scratch, ws.kernel_outputs, ws.arrays,
-                float(m.tibia_mass), m.tibia_com, m.tibia_inertia)
-
     def derivative(self, x: np.ndarray, load: ExternalLoad | None = None) -> np.ndarray:
         """x' = (v, a) of the free coordinates under a constant ``load``."""
-        out = np.empty_like(x)
-        integrator.derivative(0.0, np.asarray(x, dtype=float), 0.0, self._free, self._q,
-                              *self._load_arguments(load, None), *self._inputs(), out)
+        ws, out = self._one, np.empty(len(x))
+        point, direction, magnitude = StiffnessWorkspace.load_arguments(load)
+        integrator.derivative_entry(np.asarray(x, dtype=float), self._free, self._q, point, direction, magnitude,
+                                    ws.q, ws.v, ws.magnitude, ws.scratch, ws.kernel_outputs, out, *ws.inputs)
         return out
 
     def run(self, x0: np.ndarray, duration: float, load: ExternalLoad | None = None,
@@ -109,10 +105,11 @@ class ForwardSimulation:
         """Integrate for ``duration`` seconds under ``load``, its magnitude going linearly to
         ``final_magnitude_n`` if given.  Returns the final state; raises ConvergenceError if
         the integrator fails or the knee leaves the joint's range."""
+        ws = self._one
         status, x, self._step, evaluations = integrator.integrate(
             np.asarray(x0, dtype=float), float(duration), self._step, self.rtol, self.atol, self.max_steps,
-            self._free, self._q, *self._load_arguments(load, final_magnitude_n), *self._inputs(),
-            self._stiffness.scratch, self._stiffness.outputs)
+            self._free, self._q, *self._load_arguments(load, final_magnitude_n), ws.q, ws.v, ws.magnitude,
+            ws.scratch, ws.kernel_outputs, self._stiffness.scratch, self._stiffness.outputs, *ws.inputs)
         self.evaluations += evaluations
         if status != integrator.SUCCEEDED or not np.all(np.isfinite(x)):
             why = "too many steps" if status == integrator.TOO_MANY_STEPS else "the step size fell to nothing"

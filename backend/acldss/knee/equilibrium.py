@@ -82,11 +82,12 @@ def _iterate(model: KneeModel, q0, load: ExternalLoad | None, free, max_iter: in
     ws = StiffnessWorkspace.of(model)
     point, direction, magnitude = ws.load_arguments(load)
     status, q, merit = newton.iterate(np.array(q0, dtype=float), free, weight, tolerance, max_step, max_iter,
-                                      point, direction, magnitude, model.n_bundles, ws.scratch, ws.outputs, ws.arrays)
+                                      model.lower, model.upper, point, direction, magnitude, ws.scratch, ws.outputs,
+                                      *ws.inputs)
     if status == newton.STALLED:
         raise _Stalled(f"equilibrium not found in {max_iter} iterations (residual {np.sqrt(merit):.3g} N); "
                        "the knee may have no stable pose under this load", q)
-    if np.any(q < model.lower) or np.any(q > model.upper):
+    if status == newton.OUT_OF_RANGE:
         bad = [COORDINATES[i] for i in range(6) if not model.lower[i] <= q[i] <= model.upper[i]]
         raise ConvergenceError(f"equilibrium lies outside the joint range of {bad}")
     return q

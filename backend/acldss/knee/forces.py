@@ -10,18 +10,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from . import ligaments as lig
 from . import muscles as mus
-from .contact import ContactState, contact_wrench
+from .contact import ContactArrays, ContactState, contact_wrench
 from .kinematics import FLEXION, Pose, frame, tibia_pose
 from .ligaments import EPS_L, spring_force, total_force
 from .model import KneeModel
 from .muscles import tendon_force
-from .paths import add_force_at, path_geometry, path_scratch, path_wrench
+from .paths import PathArrays, add_force_at, path_geometry, path_scratch, path_wrench
 
 
 @dataclass(frozen=True)
@@ -47,16 +48,52 @@ class Evaluation:
         return tibia_pose(self.q)
 
 
-def _kernel_arrays(model: KneeModel) -> tuple:
-    """Everything the kernel reads of a model, cached on it (models are immutable)."""
-    cached = model.__dict__.get("_kernel_arrays")
+class KernelInputs(NamedTuple):
+    """Everything the compiled kernels read of a model, as one typed structure (numba
+    passes a NamedTuple to compiled code as one argument with named fields).  SI units;
+    per-element arrays (E,) hold the n bundles, then the muscles' own arrays (M,)."""
+
+    paths: PathArrays
+    contact: ContactArrays
+    n_bundles: int
+    zero_load_length: np.ndarray  # (n,) m
+    stiffness: np.ndarray  # (n,) N per unit strain
+    ligament_damping: np.ndarray  # (n,) N s per unit strain
+    fmax: np.ndarray  # (M,) N
+    optimal_length: np.ndarray  # (M,) m
+    slack_length: np.ndarray  # (M,) m
+    pennation: np.ndarray  # (M,) rad
+    activation: np.ndarray  # (M,)
+    tibia_mass: float  # kg
+    tibia_com: np.ndarray  # (3,) tibia frame, m
+    tibia_inertia: np.ndarray  # (3,3) about the centre of mass, tibia frame, kg m^2
+    gravity: np.ndarray  # (3,) femur frame, m/s^2
+    coordinate_damping: np.ndarray  # (6,) N s/m, N m s/rad
+
+
+def kernel_inputs(model: KneeModel) -> tuple:
+    """The model's ``KernelInputs`` flattened (made once, cached on the model: models are
+    immutable).  Compiled entry points take them splatted and rebuild the structure inside
+    (``unflatten``): numba checks a flat argument's type in C, a NamedTuple's field by field
+    in Python, which cost 5 us a call."""
+    cached = model.__dict__.get("_kernel_inputs")
     if cached is None:
         b, m = model.bundles, model.muscles
-        cached = (*model.paths.arrays, b.zero_load_length, b.stiffness, b.damping, m.fmax, m.optimal_length,
-                  m.slack_length, m.pennation, m.activation, *model.contact.arrays, float(model.tibia_mass),
-                  model.tibia_com, model.gravity, model.damping)
-        model.__dict__["_kernel_arrays"] = cached
+        cached = (*model.paths.arrays, *model.contact.arrays, model.n_bundles, b.zero_load_length, b.stiffness,
+                  b.damping, m.fmax, m.optimal_length, m.slack_length, m.pennation, m.activation,
+                  float(model.tibia_mass), model.tibia_com, model.tibia_inertia, model.gravity, model.damping)
+        model.__dict__["_kernel_inputs"] = cached
     return cached
+
+
+@njit(cache=True)
+def unflatten(flat) -> KernelInputs:
+    """``KernelInputs`` from ``kernel_inputs``' flat tuple, in compiled code (a mixed tuple
+    slices only at literal bounds: PathArrays' 13 fields, then ContactArrays' 14)."""
+    return KernelInputs(PathArrays(*flat[:13]), ContactArrays(*flat[13:27]), *flat[27:])
+
+
+assert (len(PathArrays._fields), len(ContactArrays._fields)) == (13, 14), "unflatten's bounds"
 
 
 class Workspace:
@@ -76,8 +113,8 @@ class Workspace:
     - ``contact_force[b]``, ``contact_moment[b]`` (3,): the contact wrench on the tibia,
       femur frame, about the tibia origin (N, N m).
 
-    ``scratch`` are the path kernel's work arrays, ``arrays`` the model's kernel inputs
-    (``_kernel_arrays``), both in ``_forces``' argument order.
+    ``scratch`` are the path kernel's work arrays (in ``_forces``' argument order),
+    ``inputs`` the model's flattened ``KernelInputs``.
     """
 
     def __init__(self, model: KneeModel, batch: int):
@@ -90,7 +127,7 @@ class Workspace:
         self.depth, self.pressure = np.empty((batch, n_faces)), np.empty((batch, n_faces))
         self.contact_force, self.contact_moment = np.empty((batch, 3)), np.empty((batch, 3))
         self.scratch = path_scratch(model.paths)
-        self.arrays = _kernel_arrays(model)
+        self.inputs = kernel_inputs(model)
 
     def set_load(self, load: ExternalLoad | None) -> tuple[np.ndarray, np.ndarray]:
         """The load's point and direction, its magnitude into ``self.magnitude``."""
@@ -112,8 +149,8 @@ class Workspace:
         returns ``self.tau``, which the next call overwrites.  Per-face contact depth and
         pressure are filled only ``every_face`` (the solvers need the wrench alone)."""
         point, direction = self.set_load(load)
-        _forces(self.q, self.v, moving, gravity, every_face, point, direction, self.magnitude, self.model.n_bundles,
-                *self.scratch, *self.kernel_outputs, *self.arrays)
+        forces_entry(self.q, self.v, moving, gravity, every_face, point, direction, self.magnitude, *self.scratch,
+                     *self.kernel_outputs, *self.inputs)
         return self.tau
 
 
@@ -134,26 +171,30 @@ def evaluate(model: KneeModel, q, v=None, load: ExternalLoad | None = None, grav
 
 
 @njit(cache=True)
-def _forces(q, v, moving, gravity, every_face, load_point, load_direction, load_magnitude, n_bundles, x, vel, unit, rates,
-            tau, lengths, tensions, depth, pressure, contact_force, contact_moment,
-            femur_points, tibia_points, pat_center, pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner,
-            seg_wrap, wrap_center, wrap_radius, wrap_sense,
-            zero_load_length, stiffness, ligament_damping, fmax, opt, slack, pennation, activation,
-            centroids, areas, compartment, cell_faces, cell_start, cell_center, cell_radius, cell_compartment,
-            sphere_centers, radii, modulus, thickness, nonlinear, dissipation, mass, com, gravity_vector,
-            coordinate_damping):
+def forces_entry(q, v, moving, gravity, every_face, load_point, load_direction, load_magnitude, x, vel, unit, rates,
+                 tau, lengths, tensions, depth, pressure, contact_force, contact_moment, *inputs):
+    """``_forces`` called from Python, with the inputs flat (``kernel_inputs``)."""
+    _forces(q, v, moving, gravity, every_face, load_point, load_direction, load_magnitude, x, vel, unit, rates, tau,
+            lengths, tensions, depth, pressure, contact_force, contact_moment, unflatten(inputs))
+
+
+@njit(cache=True)
+def _forces(q, v, moving, gravity, every_face, load_point, load_direction, load_magnitude, x, vel, unit, rates,
+            tau, lengths, tensions, depth, pressure, contact_force, contact_moment, k):
+    """The batch's generalised forces and element states; ``k``: the model's ``KernelInputs``."""
+    n_bundles, zero_load_length, stiffness, ligament_damping = k.n_bundles, k.zero_load_length, k.stiffness, \
+        k.ligament_damping
+    fmax, opt, slack, pennation, activation = k.fmax, k.optimal_length, k.slack_length, k.pennation, k.activation
     R, axes = np.empty((3, 3)), np.empty((3, 3))
     omega, force, moment, applied = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    n_femur, n_tibia = femur_points.shape[0], tibia_points.shape[0]
     for i in range(q.shape[0]):
         frame(q[i], R, axes)
         p = q[i, :3]
         lin = v[i, :3]
         for r in range(3):  # the angular velocity from the rotation rates (rows of axes)
             omega[r] = axes[0, r] * v[i, 3] + axes[1, r] * v[i, 4] + axes[2, r] * v[i, 5]
-        dpos = path_geometry(R, p, lin, omega, moving, q[i, FLEXION], v[i, FLEXION], femur_points, tibia_points,
-                             pat_center, pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner, seg_wrap,
-                             wrap_center, wrap_radius, wrap_sense, lengths[i], rates, x, vel, unit)
+        dpos = path_geometry(R, p, lin, omega, moving, q[i, FLEXION], v[i, FLEXION], k.paths, lengths[i], rates, x,
+                             vel, unit)
         for e in range(n_bundles):
             strain = lengths[i, e] / zero_load_length[e] - 1.0
             if moving:
@@ -166,16 +207,14 @@ def _forces(q, v, moving, gravity, every_face, load_point, load_direction, load_
                                                       pennation[j], activation[j])
         force[:] = 0.0
         moment[:] = 0.0
-        patella_flexion = path_wrench(p, n_femur, n_tibia, seg_start, seg_end, owner, x, unit, tensions[i], dpos,
-                                      force, moment)
-        contact_wrench(R, p, lin, omega, moving, every_face, centroids, areas, compartment, cell_faces, cell_start,
-                       cell_center, cell_radius, cell_compartment, sphere_centers, radii, modulus, thickness,
-                       nonlinear, dissipation, depth[i], pressure[i], contact_force[i], contact_moment[i])
+        patella_flexion = path_wrench(p, k.paths, x, unit, tensions[i], dpos, force, moment)
+        contact_wrench(R, p, lin, omega, moving, every_face, k.contact, depth[i], pressure[i], contact_force[i],
+                       contact_moment[i])
         for r in range(3):
             force[r] += contact_force[i, r]
             moment[r] += contact_moment[i, r]
         if gravity:
-            _add_point_force(R, com, gravity_vector, mass, force, moment)
+            _add_point_force(R, k.tibia_com, k.gravity, k.tibia_mass, force, moment)
         if load_magnitude[i] != 0.0:
             for r in range(3):  # the load's direction turns with the tibia
                 applied[r] = R[r, 0] * load_direction[0] + R[r, 1] * load_direction[1] + R[r, 2] * load_direction[2]
@@ -186,7 +225,7 @@ def _forces(q, v, moving, gravity, every_face, load_point, load_direction, load_
         tau[i, FLEXION] += patella_flexion
         if moving:
             for r in range(6):
-                tau[i, r] -= coordinate_damping[r] * v[i, r]
+                tau[i, r] -= k.coordinate_damping[r] * v[i, r]
 
 
 @njit(cache=True)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .forces import _forces
+from .forces import _forces, unflatten
 from .kinematics import frame, point_jacobian, rotation_derivatives
 from .stiffness import static_stiffness
 
@@ -69,8 +69,8 @@ def mass_and_bias(q, v, mass, com, inertia, M, bias):
 
 
 @njit(cache=True)
-def derivative(t, x, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles, q, v, magnitude,
-               scratch, outputs, arrays, mass, com, inertia, out):
+def derivative(t, x, duration, free, q_ref, point, direction, magnitude0, magnitude1, q, v, magnitude, scratch,
+               outputs, k, out):
     """x' = (v, a) of the free coordinates at time t of a run whose load's magnitude goes
     linearly from ``magnitude0`` to ``magnitude1`` over ``duration``."""
     n = free.shape[0]
@@ -79,10 +79,10 @@ def derivative(t, x, duration, free, q_ref, point, direction, magnitude0, magnit
     for i in range(n):
         q[0, free[i]], v[0, free[i]] = x[i], x[n + i]
     magnitude[0] = magnitude0 + (magnitude1 - magnitude0) * min(t / duration, 1.0) if duration > 0.0 else magnitude1
-    _forces(q, v, True, True, False, point, direction, magnitude, n_bundles, *scratch, *outputs, *arrays)
+    _forces(q, v, True, True, False, point, direction, magnitude, *scratch, *outputs, k)
     tau = outputs[0][0]
     M, bias = np.empty((6, 6)), np.empty(6)
-    mass_and_bias(q[0], v[0], mass, com, inertia, M, bias)
+    mass_and_bias(q[0], v[0], k.tibia_mass, k.tibia_com, k.tibia_inertia, M, bias)
     mf, rf = np.empty((n, n)), np.empty(n)
     for i in range(n):
         rf[i] = tau[free[i]] - bias[free[i]]
@@ -94,15 +94,15 @@ def derivative(t, x, duration, free, q_ref, point, direction, magnitude0, magnit
 
 
 @njit(cache=True)
-def _jacobian(t, x, f0, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles, q, v, magnitude,
-              scratch, outputs, arrays, mass, com, inertia, stiff_scratch, stiff_outputs):
+def _jacobian(t, x, f0, duration, free, q_ref, point, direction, magnitude0, magnitude1, q, v, magnitude, scratch,
+              outputs, k, stiff_scratch, stiff_outputs):
     """d(x')/dx, with x' itself into ``f0``: the position block M^-1 d(tau)/dq from the
     exact static stiffness (the damping's and the inertia's dependence on position left
     out: this matrix only steers Newton), the velocity block by forward differences in the
     rates.  Costs n + 2 force evaluations."""
     n = free.shape[0]
-    derivative(t, x, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles, q, v, magnitude,
-               scratch, outputs, arrays, mass, com, inertia, f0)
+    derivative(t, x, duration, free, q_ref, point, direction, magnitude0, magnitude1, q, v, magnitude, scratch,
+               outputs, k, f0)
     jac = np.zeros((2 * n, 2 * n))
     for i in range(n):
         jac[i, n + i] = 1.0
@@ -110,10 +110,10 @@ def _jacobian(t, x, f0, duration, free, q_ref, point, direction, magnitude0, mag
     for i in range(n):
         qq[free[i]] = x[i]
     m = magnitude0 + (magnitude1 - magnitude0) * min(t / duration, 1.0) if duration > 0.0 else magnitude1
-    static_stiffness(qq, True, point, direction, m, n_bundles, *stiff_scratch, *stiff_outputs, *arrays)
+    static_stiffness(qq, True, point, direction, m, *stiff_scratch, *stiff_outputs, k)
     dtau = stiff_outputs[1]
     M, bias = np.empty((6, 6)), np.empty(6)
-    mass_and_bias(qq, np.zeros(6), mass, com, inertia, M, bias)
+    mass_and_bias(qq, np.zeros(6), k.tibia_mass, k.tibia_com, k.tibia_inertia, M, bias)
     mf, kq = np.empty((n, n)), np.empty((n, n))
     for i in range(n):
         for j in range(n):
@@ -127,8 +127,8 @@ def _jacobian(t, x, f0, duration, free, q_ref, point, direction, magnitude0, mag
     for j in range(n):
         h = 1e-6 * max(1.0, abs(x[n + j]))
         shifted[n + j] = x[n + j] + h
-        derivative(t, shifted, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles, q, v,
-                   magnitude, scratch, outputs, arrays, mass, com, inertia, f1)
+        derivative(t, shifted, duration, free, q_ref, point, direction, magnitude0, magnitude1, q, v, magnitude,
+                   scratch, outputs, k, f1)
         shifted[n + j] = x[n + j]
         for i in range(n):
             jac[n + i, n + j] = (f1[n + i] - f0[n + i]) / h
@@ -145,14 +145,23 @@ def _scaled_norm(e, y0, y1, rtol, atol):
 
 
 @njit(cache=True)
-def integrate(x0, duration, h0, rtol, atol, max_steps, free, q_ref, point, direction, magnitude0, magnitude1,
-              n_bundles, q, v, magnitude, scratch, outputs, arrays, mass, com, inertia, stiff_scratch, stiff_outputs):
-    """Returns (status, x at ``duration``, the last accepted step, force evaluations)."""
+def derivative_entry(x, free, q_ref, point, direction, magnitude, q, v, magnitudes, scratch, outputs, out, *inputs):
+    """x' under a constant load, called from Python with the inputs flat (``forces.kernel_inputs``)."""
+    derivative(0.0, x, 0.0, free, q_ref, point, direction, magnitude, magnitude, q, v, magnitudes, scratch, outputs,
+               unflatten(inputs), out)
+
+
+@njit(cache=True)
+def integrate(x0, duration, h0, rtol, atol, max_steps, free, q_ref, point, direction, magnitude0, magnitude1, q, v,
+              magnitude, scratch, outputs, stiff_scratch, stiff_outputs, *inputs):
+    """Returns (status, x at ``duration``, the last accepted step, force evaluations);
+    ``inputs``: the model's flattened ``forces.KernelInputs``."""
+    k = unflatten(inputs)
     m = x0.shape[0]
     y, t, h = x0.copy(), 0.0, min(h0, duration)
     f, k1, k2 = np.empty(m), np.empty(m), np.empty(m)
-    jac = _jacobian(t, y, f, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles, q, v,
-                    magnitude, scratch, outputs, arrays, mass, com, inertia, stiff_scratch, stiff_outputs)
+    jac = _jacobian(t, y, f, duration, free, q_ref, point, direction, magnitude0, magnitude1, q, v,
+                                magnitude, scratch, outputs, k, stiff_scratch, stiff_outputs)
     evaluations = free.shape[0] + 2
     fresh = True
     last_h, theta = h, 0.5  # theta: Newton's last contraction rate
@@ -179,8 +188,8 @@ def integrate(x0, duration, h0, rtol, atol, max_steps, free, q_ref, point, direc
             previous = np.inf
             converged = False
             for iteration_count in range(MAX_NEWTON):
-                derivative(ts, stage, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles, q,
-                           v, magnitude, scratch, outputs, arrays, mass, com, inertia, f)
+                derivative(ts, stage, duration, free, q_ref, point, direction, magnitude0, magnitude1, q, v,
+                           magnitude, scratch, outputs, k, f)
                 evaluations += 1
                 residual = known + h * GAMMA * f - stage
                 delta = np.linalg.solve(iteration, residual)
@@ -199,14 +208,13 @@ def integrate(x0, duration, h0, rtol, atol, max_steps, free, q_ref, point, direc
             if not converged:
                 ok = False
                 break
-            k = k1 if s == 0 else k2
+            slope = k1 if s == 0 else k2
             for i in range(m):
-                k[i] = (stage[i] - known[i]) / (h * GAMMA)
+                slope[i] = (stage[i] - known[i]) / (h * GAMMA)
         if not ok:  # Newton failed: a fresh Jacobian first, then a smaller step
             if not fresh:
-                jac = _jacobian(t, y, f, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles,
-                                q, v, magnitude, scratch, outputs, arrays, mass, com, inertia, stiff_scratch,
-                                stiff_outputs)
+                jac = _jacobian(t, y, f, duration, free, q_ref, point, direction, magnitude0, magnitude1, q, v,
+                                magnitude, scratch, outputs, k, stiff_scratch, stiff_outputs)
                 evaluations += free.shape[0] + 2
                 fresh = True
             else:
@@ -225,9 +233,8 @@ def integrate(x0, duration, h0, rtol, atol, max_steps, free, q_ref, point, direc
             last_h = h
             fresh = False
             if slow:  # Newton needed many iterations: the Jacobian has gone stale
-                jac = _jacobian(t, y, f, duration, free, q_ref, point, direction, magnitude0, magnitude1, n_bundles,
-                                q, v, magnitude, scratch, outputs, arrays, mass, com, inertia, stiff_scratch,
-                                stiff_outputs)
+                jac = _jacobian(t, y, f, duration, free, q_ref, point, direction, magnitude0, magnitude1, q, v,
+                                magnitude, scratch, outputs, k, stiff_scratch, stiff_outputs)
                 evaluations += free.shape[0] + 2
                 fresh = True
         h *= factor

@@ -11,9 +11,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .forces import unflatten
 from .stiffness import static_stiffness
 
-CONVERGED, STALLED = 0, 1
+CONVERGED, STALLED, OUT_OF_RANGE = 0, 1, 2
 NEWTON_DAMPING = 1e-6  # of each diagonal stiffness: a near-singular knee moves least
 
 
@@ -42,11 +43,13 @@ def _marquardt_step(jacobian, r, weight, damping):
 
 
 @njit(cache=True)
-def iterate(q0, free, weight, tolerance, max_step, max_iter, point, direction, magnitude, n_bundles, scratch,
-            outputs, arrays):
-    """Returns (status, pose, merit): CONVERGED with the equilibrium, or STALLED with the
-    best pose reached.  ``scratch`` and ``outputs`` are a ``stiffness.StiffnessWorkspace``'s,
-    ``arrays`` the model's kernel arrays."""
+def iterate(q0, free, weight, tolerance, max_step, max_iter, lower, upper, point, direction, magnitude, scratch, outputs,
+            *inputs):
+    """Returns (status, pose, merit): CONVERGED with the equilibrium, OUT_OF_RANGE with one
+    beyond the joint's range (``lower``, ``upper``), or STALLED with the best pose reached.
+    ``scratch`` and ``outputs`` are a ``stiffness.StiffnessWorkspace``'s, ``inputs`` the
+    model's flattened ``forces.KernelInputs``."""
+    k = unflatten(inputs)
     n = free.shape[0]
     tau, full_jacobian = outputs[0], outputs[1]
     pose = q0.copy()
@@ -55,7 +58,7 @@ def iterate(q0, free, weight, tolerance, max_step, max_iter, point, direction, m
     r, jacobian = np.zeros(n), np.zeros((n, n))
     damping = 0.0
     for _ in range(max_iter):
-        static_stiffness(pose, True, point, direction, magnitude, n_bundles, *scratch, *outputs, *arrays)
+        static_stiffness(pose, True, point, direction, magnitude, *scratch, *outputs, k)
         for a in range(n):
             r[a] = tau[free[a]]
         merit = np.sum((r * weight) ** 2)
@@ -66,7 +69,8 @@ def iterate(q0, free, weight, tolerance, max_step, max_iter, point, direction, m
                 break
         else:
             if np.all(np.abs(r) < tolerance):
-                return CONVERGED, pose, merit
+                inside = np.all(pose >= lower) and np.all(pose <= upper)
+                return (CONVERGED if inside else OUT_OF_RANGE), pose, merit
             for a in range(n):
                 for b in range(n):
                     jacobian[a, b] = full_jacobian[free[a], free[b]]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -50,6 +51,24 @@ class Wrap:
     center: np.ndarray  # (3,) femur frame, m (z only places it for display and OpenSim)
     radius: float  # m
     sense: float
+
+
+class PathArrays(NamedTuple):
+    """What the compiled path kernels read of a ``PathSet`` (femur frame, m)."""
+
+    femur_points: np.ndarray  # (Pf,3) fixed points, femur frame
+    tibia_points: np.ndarray  # (Pt,3) tibia frame
+    pat_center: np.ndarray  # (3,) the patella track's centre, femur frame
+    pat_radius: float
+    pat_angle0: float  # rad
+    pat_ratio: float  # patella turn per unit flexion
+    seg_start: np.ndarray  # (S,) int: a segment's start in the point space [femur | tibia | patella]
+    seg_end: np.ndarray  # (S,) int
+    owner: np.ndarray  # (S,) int: the element a segment belongs to
+    seg_wrap: np.ndarray  # (S,) int: index into the wraps, -1 straight
+    wrap_center: np.ndarray  # (W,3) femur frame
+    wrap_radius: np.ndarray  # (W,)
+    wrap_sense: np.ndarray  # (W,) +1 / -1
 
 
 @dataclass(frozen=True)
@@ -107,15 +126,15 @@ class PathSet:
         )
 
     @cached_property
-    def arrays(self) -> tuple:
-        """What the compiled kernels read, in the order ``path_geometry`` takes it."""
+    def arrays(self) -> PathArrays:
+        """What the compiled kernels read."""
         t = self.patella
         centers = np.array([w.center for w in self.wraps], dtype=float).reshape(-1, 3)
         radii = np.array([w.radius for w in self.wraps], dtype=float)
         senses = np.array([w.sense for w in self.wraps], dtype=float)
-        return (self.femur_points, self.tibia_points, np.asarray(t.center, dtype=float), float(t.radius),
-                float(t.angle0), float(t.ratio), self.seg_start, self.seg_end, self.owner, self.seg_wrap,
-                centers, radii, senses)
+        return PathArrays(self.femur_points, self.tibia_points, np.asarray(t.center, dtype=float), float(t.radius),
+                          float(t.angle0), float(t.ratio), self.seg_start, self.seg_end, self.owner, self.seg_wrap,
+                          centers, radii, senses)
 
     def lengths(self, q: np.ndarray) -> np.ndarray:
         """Element lengths (B,E) at configurations ``q`` (B,6)."""
@@ -125,7 +144,7 @@ class PathSet:
         x, vel, unit, rates = path_scratch(self)
         still = np.zeros(3)
         for i in range(len(q)):
-            path_geometry(pose.R[i], pose.p[i], still, still, False, q[i, FLEXION], 0.0, *self.arrays,
+            path_geometry(pose.R[i], pose.p[i], still, still, False, q[i, FLEXION], 0.0, self.arrays,
                           out[i], rates, x, vel, unit)
         return out
 
@@ -199,15 +218,15 @@ def wrapped_segment(femoral, tibial, center, radius, sense, grad, hess):
 
 
 @njit(cache=True)
-def path_geometry(R, p, lin, omega, moving, flexion, flexion_rate, femur_points, tibia_points, pat_center,
-                  pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner, seg_wrap, wrap_center, wrap_radius,
-                  wrap_sense, lengths, rates, x, vel, unit):
+def path_geometry(R, p, lin, omega, moving, flexion, flexion_rate, g, lengths, rates, x, vel, unit):
     """Fill every point's position ``x`` (and velocity ``vel`` if ``moving``), every
     segment's unit vector, and the elements' ``lengths`` and lengthening ``rates``.
     Returns d(patella position)/d(flexion) for the patella's generalised force.  A wrapped
     segment's "unit vector" is the gradient of its length with respect to its end point
     (minus that of its start point when the start is the tibial one), so the pull and the
-    rate use it as they use a straight segment's direction."""
+    rate use it as they use a straight segment's direction.  ``g``: the ``PathArrays``."""
+    femur_points, tibia_points = g.femur_points, g.tibia_points
+    seg_start, seg_end, owner, seg_wrap = g.seg_start, g.seg_end, g.owner, g.seg_wrap
     nf, nt = femur_points.shape[0], tibia_points.shape[0]
     for i in range(nf):
         x[i] = femur_points[i]
@@ -222,7 +241,7 @@ def path_geometry(R, p, lin, omega, moving, flexion, flexion_rate, femur_points,
             vel[nf + i, 1] = lin[1] + omega[2] * a0 - omega[0] * a2
             vel[nf + i, 2] = lin[2] + omega[0] * a1 - omega[1] * a0
     dpos = np.empty(3)
-    patella_position(flexion, pat_center, pat_radius, pat_angle0, pat_ratio, x[nf + nt], dpos)
+    patella_position(flexion, g.pat_center, g.pat_radius, g.pat_angle0, g.pat_ratio, x[nf + nt], dpos)
     for r in range(3):
         vel[nf + nt, r] = dpos[r] * flexion_rate
     lengths[:] = 0.0
@@ -234,7 +253,7 @@ def path_geometry(R, p, lin, omega, moving, flexion, flexion_rate, femur_points,
         if w >= 0:
             tibia_first = start >= nf
             a, b = (end, start) if tibia_first else (start, end)
-            length = wrapped_segment(x[a], x[b], wrap_center[w], wrap_radius[w], wrap_sense[w], grad, hess)
+            length = wrapped_segment(x[a], x[b], g.wrap_center[w], g.wrap_radius[w], g.wrap_sense[w], grad, hess)
             sign = -1.0 if tibia_first else 1.0
             for r in range(3):
                 unit[s, r] = sign * grad[r]
@@ -262,10 +281,12 @@ def add_force_at(a0, a1, a2, f0, f1, f2, force, moment):
 
 
 @njit(cache=True)
-def path_wrench(p, n_femur, n_tibia, seg_start, seg_end, owner, x, unit, tension, dpos, force, moment):
+def path_wrench(p, g, x, unit, tension, dpos, force, moment):
     """Add to ``force`` and ``moment`` (about the tibia origin) the pull of element tensions
     on the tibia; return the generalised flexion force they exert through the patella."""
-    patella = n_femur + n_tibia
+    seg_start, seg_end, owner = g.seg_start, g.seg_end, g.owner
+    n_femur = g.femur_points.shape[0]
+    patella = n_femur + g.tibia_points.shape[0]
     flexion_force = 0.0
     for s in range(seg_start.shape[0]):
         t = tension[owner[s]]  # pulls the segment's start point towards its end, the end back
@@ -302,26 +323,31 @@ def _add_end_curvature(point, n_femur, patella, tibia_points, d2R, d2pos, vec, s
 
 
 @njit(cache=True)
-def path_stiffness(dR, d2R, dpos, d2pos, n_femur, tibia_points, seg_start, seg_end, owner, seg_wrap, wrap_center,
-                   wrap_radius, wrap_sense, x, unit, tension, gradient, jac):
-    """Fill ``gradient[e]`` = dL_e/dq (6,) of every element and add -t_e d2L_e/dq2 to ``jac``
-    (the caller adds the rest of d(-t_e dL_e/dq)/dq, -dt_e/dL_e g_e g_e^T).  After
+def path_stiffness(dR, d2R, dpos, d2pos, g, x, unit, tension, slope, gradient, jac):
+    """Fill ``gradient[e]`` = dL_e/dq (6,) of every element that pulls or is about to (a
+    slack one, with no tension and no ``slope`` dt/dL, exerts nothing: its row stays zero)
+    and add -t_e d2L_e/dq2 to ``jac`` (the caller adds the rest of d(-t_e dL_e/dq)/dq,
+    -dt_e/dL_e g_e g_e^T).  After
     ``path_geometry`` at the same pose (static: its ``x`` and ``unit``).  A straight
     segment's length Hessian in its end points is (I - u u^T) / l on the difference of
     their motions; a wrapped one's comes from ``wrapped_segment``."""
+    tibia_points, seg_start, seg_end, owner, seg_wrap = g.tibia_points, g.seg_start, g.seg_end, g.owner, g.seg_wrap
+    n_femur = g.femur_points.shape[0]
     patella = n_femur + tibia_points.shape[0]
     ja, jb, d, hd = np.empty((3, 6)), np.empty((3, 6)), np.empty((3, 6)), np.empty((3, 6))
     grad, hess, u = np.empty(3), np.empty((3, 3)), np.empty(3)
     gradient[:] = 0.0
     for s in range(seg_start.shape[0]):
         e, t = owner[s], tension[owner[s]]
+        if t == 0.0 and slope[e] == 0.0:
+            continue
         start, end = seg_start[s], seg_end[s]
         _end_jacobian(start, n_femur, patella, tibia_points, dR, dpos, ja)
         _end_jacobian(end, n_femur, patella, tibia_points, dR, dpos, jb)
         w = seg_wrap[s]
         if w >= 0:  # one end on the femur, fixed: the other's motion alone
             tibial, femoral = (start, end) if start >= n_femur else (end, start)
-            wrapped_segment(x[femoral], x[tibial], wrap_center[w], wrap_radius[w], wrap_sense[w], grad, hess)
+            wrapped_segment(x[femoral], x[tibial], g.wrap_center[w], g.wrap_radius[w], g.wrap_sense[w], grad, hess)
             for r in range(3):
                 for c in range(6):
                     d[r, c] = ja[r, c] + jb[r, c]  # the femoral end's rows are zero

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from .contact import contact_stiffness
-from .forces import ExternalLoad, _kernel_arrays
+from .forces import ExternalLoad, kernel_inputs, unflatten
 from .kinematics import FLEXION, add_point_curvature, frame, point_jacobian, rotation_derivatives
 from .ligaments import EPS_L, spring_force, spring_stiffness
 from .model import KneeModel
@@ -29,7 +29,7 @@ from .paths import patella_curvature, path_geometry, path_scratch, path_stiffnes
 class StiffnessWorkspace:
     """Scratch for ``static_stiffness`` on one pose of one model: ``tau`` (6,) and ``jac``
     (6,6) (N or N m per m or rad; ``jac[i, j] = d tau_i / d q_j``), the elements' lengths
-    and tensions (E,), and their length gradients (E,6)."""
+    and tensions (E,), and their length gradients (E,6; a slack element's row zero)."""
 
     def __init__(self, model: KneeModel):
         n_elements = model.paths.n_elements
@@ -38,7 +38,7 @@ class StiffnessWorkspace:
         self.lengths, self.tensions = np.empty(n_elements), np.empty(n_elements)
         self.gradient = np.empty((n_elements, 6))
         self.scratch = path_scratch(model.paths)
-        self.arrays = _kernel_arrays(model)
+        self.inputs = kernel_inputs(model)
 
     @classmethod
     def of(cls, model: KneeModel) -> StiffnessWorkspace:
@@ -66,8 +66,8 @@ class StiffnessWorkspace:
     def evaluate(self, q: np.ndarray, load: ExternalLoad | None = None, gravity: bool = True):
         """(tau, jac) at the configuration ``q``; both arrays are overwritten by the next call."""
         point, direction, magnitude = self.load_arguments(load)
-        static_stiffness(np.asarray(q, dtype=float), gravity, point, direction, magnitude, self.model.n_bundles,
-                         *self.scratch, *self.outputs, *self.arrays)
+        _stiffness_entry(np.asarray(q, dtype=float), gravity, point, direction, magnitude, *self.scratch,
+                         *self.outputs, *self.inputs)
         return self.tau, self.jac
 
 
@@ -75,27 +75,28 @@ _NOWHERE = np.zeros(3)
 
 
 @njit(cache=True)
-def static_stiffness(q, gravity, load_point, load_direction, load_magnitude, n_bundles, x, vel, unit, rates,
-                     tau, jac, lengths, tensions, gradient,
-                     femur_points, tibia_points, pat_center, pat_radius, pat_angle0, pat_ratio, seg_start, seg_end,
-                     owner, seg_wrap, wrap_center, wrap_radius, wrap_sense,
-                     zero_load_length, stiffness, ligament_damping, fmax, opt, slack, pennation, activation,
-                     centroids, areas, compartment, cell_faces, cell_start, cell_center, cell_radius,
-                     cell_compartment, sphere_centers, radii, modulus, thickness, nonlinear, dissipation, mass, com,
-                     gravity_vector, coordinate_damping):
+def _stiffness_entry(q, gravity, load_point, load_direction, load_magnitude, x, vel, unit, rates, tau, jac, lengths,
+                     tensions, gradient, *inputs):
+    static_stiffness(q, gravity, load_point, load_direction, load_magnitude, x, vel, unit, rates, tau, jac, lengths,
+                     tensions, gradient, unflatten(inputs))
+
+
+@njit(cache=True)
+def static_stiffness(q, gravity, load_point, load_direction, load_magnitude, x, vel, unit, rates, tau, jac, lengths,
+                     tensions, gradient, k):
     """Fill ``tau`` with the static generalised forces at ``q`` (those ``forces._forces``
-    gives without rates) and ``jac`` with their derivative; the inputs are ``_forces``'."""
+    gives without rates) and ``jac`` with their derivative; ``k``: the model's ``KernelInputs``."""
+    n_bundles, zero_load_length, stiffness = k.n_bundles, k.zero_load_length, k.stiffness
+    fmax, opt, slack, pennation, activation = k.fmax, k.optimal_length, k.slack_length, k.pennation, k.activation
     R, axes = np.empty((3, 3)), np.empty((3, 3))
     dR, d2R = np.empty((3, 3, 3)), np.empty((3, 3, 3, 3))
     frame(q, R, axes)
     rotation_derivatives(q, dR, d2R)
     p = q[:3]
     still = np.zeros(3)
-    dpos = path_geometry(R, p, still, still, False, q[FLEXION], 0.0, femur_points, tibia_points, pat_center,
-                         pat_radius, pat_angle0, pat_ratio, seg_start, seg_end, owner, seg_wrap, wrap_center,
-                         wrap_radius, wrap_sense, lengths, rates, x, vel, unit)
+    dpos = path_geometry(R, p, still, still, False, q[FLEXION], 0.0, k.paths, lengths, rates, x, vel, unit)
     d2pos = np.empty(3)
-    patella_curvature(q[FLEXION], pat_radius, pat_angle0, pat_ratio, d2pos)
+    patella_curvature(q[FLEXION], k.paths.pat_radius, k.paths.pat_angle0, k.paths.pat_ratio, d2pos)
     slope = np.empty(lengths.shape[0])  # dt/dL, N/m
     for e in range(n_bundles):
         strain = lengths[e] / zero_load_length[e] - 1.0
@@ -107,20 +108,18 @@ def static_stiffness(q, gravity, load_point, load_direction, load_magnitude, n_b
         slope[e] = tendon_stiffness(lengths[e], fmax[j], opt[j], slack[j], pennation[j], activation[j])
     tau[:] = 0.0
     jac[:] = 0.0
-    path_stiffness(dR, d2R, dpos, d2pos, femur_points.shape[0], tibia_points, seg_start, seg_end, owner, seg_wrap,
-                   wrap_center, wrap_radius, wrap_sense, x, unit, tensions, gradient, jac)
+    path_stiffness(dR, d2R, dpos, d2pos, k.paths, x, unit, tensions, slope, gradient, jac)
     for e in range(lengths.shape[0]):
         for a in range(6):
             tau[a] -= tensions[e] * gradient[e, a]
             for b in range(6):
                 jac[a, b] -= slope[e] * gradient[e, a] * gradient[e, b]
-    contact_stiffness(R, p, dR, d2R, centroids, areas, cell_faces, cell_start, cell_center, cell_radius,
-                      cell_compartment, sphere_centers, radii, modulus, thickness, nonlinear, tau, jac)
+    contact_stiffness(R, p, dR, d2R, k.contact, tau, jac)
     J, F = np.empty((3, 6)), np.empty(3)
     if gravity:  # tau = (dx/dq)^T m g at the centre of mass; its Jacobian m g . d2x/dq2
         for r in range(3):
-            F[r] = mass * gravity_vector[r]
-        _add_point_force(dR, d2R, com, F, J, tau, jac)
+            F[r] = k.tibia_mass * k.gravity[r]
+        _add_point_force(dR, d2R, k.tibia_com, F, J, tau, jac)
     if load_magnitude != 0.0:  # a follower load: F = magnitude R d also turns with the tibia
         for r in range(3):
             F[r] = load_magnitude * (R[r, 0] * load_direction[0] + R[r, 1] * load_direction[1]

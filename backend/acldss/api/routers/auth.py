@@ -58,7 +58,6 @@ def login(form: Annotated[OAuth2PasswordRequestForm, Depends()], request: Reques
 async def logout(presented: Presented, session: SessionDep):
     """Revokes the token this request carries (a log-in or an API key): it stops working at once."""
     session.delete(presented[1])
-    session.commit()  # before the answer: the request dependency's commit would come after it
     return Response(status_code=204)
 
 
@@ -90,7 +89,6 @@ async def delete_api_key(key_id: int, user: CurrentUser, session: SessionDep):
     if key is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"you have no API key {key_id}")
     session.delete(key)
-    session.commit()  # revoked before the answer says so
     return Response(status_code=204)
 
 
@@ -108,7 +106,6 @@ def change_password(body: PasswordChange, presented: Presented, session: Session
     user.password_hash = hash_password(body.new_password)
     session.execute(delete(Token).where(Token.user_id == user.id, Token.kind == TokenKind.SESSION,
                                         Token.id != current.id))
-    session.commit()  # the old password and the other log-ins end before the answer says so
     return Response(status_code=204)
 
 
@@ -130,5 +127,4 @@ async def patch_user(user_id: int, body: UserPatch, acting: Annotated[User, Depe
     if user.id == acting.id and body.disabled:
         raise HTTPException(status.HTTP_409_CONFLICT, "an admin may not disable their own account")
     user.disabled = body.disabled
-    session.commit()  # refused from now on, before the answer says so
     return user_out(user)

@@ -50,7 +50,7 @@ async def plan_what_if(patient_id: int, job_id: str, body: Position, user: Curre
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no finished plan {job_id} for patient {patient_id}")
     knees, reference, flexion = _plan_parts(session, job_id)
     audit(session, user, "read", "plan_what_if", job_id, patient_id)
-    session.commit()  # the audit row is written before the result leaves
+    session.commit()  # the audit row written and the transaction ended before the engine's wait
     result = await what_if_on_plan(job_id, knees, reference, flexion, body.candidate())
     if isinstance(result, str):
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY,
