@@ -3,12 +3,16 @@
 # start natively (tests/service.py): `acldss serve --workers 0` and `acldss worker`.
 # The 3D viewer has no service of its own: viser has no login, so each plan's viewer runs
 # on 127.0.0.1 inside the api service and is reached through it (/viewer/<token>/).
+# Secrets come from the environment (or an .env file beside this one) and compose refuses
+# to start without them: ACLDSS_SECRET_KEY, ACLDSS_POSTGRES_PASSWORD, ACLDSS_REDIS_PASSWORD.
+# The API is published on 127.0.0.1 only: it speaks plain HTTP, so put the hospital's
+# TLS reverse proxy in front of it rather than exposing it (README, "Access").
 x-acldss: &acldss
   build: .
   image: acldss
   environment:
-    ACLDSS_DATABASE_URL: postgresql+psycopg://acldss:acldss@postgres:5432/acldss
-    ACLDSS_QUEUE_URL: redis://redis:6379/0
+    ACLDSS_DATABASE_URL: postgresql+psycopg://acldss:${ACLDSS_POSTGRES_PASSWORD:?set ACLDSS_POSTGRES_PASSWORD}@postgres:5432/acldss
+    ACLDSS_QUEUE_URL: redis://:${ACLDSS_REDIS_PASSWORD:?set ACLDSS_REDIS_PASSWORD}@redis:6379/0
     ACLDSS_SECRET_KEY: ${ACLDSS_SECRET_KEY:?set ACLDSS_SECRET_KEY to a long random string}
     ACLDSS_DATA_DIR: /data
   volumes:
@@ -22,7 +26,7 @@ services:
     image: postgres:15
     environment:
       POSTGRES_USER: acldss
-      POSTGRES_PASSWORD: acldss
+      POSTGRES_PASSWORD: ${ACLDSS_POSTGRES_PASSWORD:?set ACLDSS_POSTGRES_PASSWORD}
       POSTGRES_DB: acldss
     volumes:
       - postgres-data:/var/lib/postgresql/data
@@ -33,7 +37,10 @@ services:
 
   redis:
     image: redis:7
-    command: ["redis-server", "--save", "60", "1", "--appendonly", "yes"]
+    command: ["redis-server", "--save", "60", "1", "--appendonly", "yes",
+              "--requirepass", "${ACLDSS_REDIS_PASSWORD:?set ACLDSS_REDIS_PASSWORD}"]
+    environment:
+      REDISCLI_AUTH: ${ACLDSS_REDIS_PASSWORD:?set ACLDSS_REDIS_PASSWORD}
     healthcheck:
       test: ["CMD", "redis-cli", "ping"]
       interval: 5s
@@ -43,7 +50,7 @@ services:
     <<: *acldss
     command: ["acldss", "serve", "--host", "0.0.0.0", "--port", "8000", "--workers", "0"]
     ports:
-      - "8000:8000"
+      - "127.0.0.1:8000:8000"
     healthcheck:
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/readyz')"]
       interval: 10s

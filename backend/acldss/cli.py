@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 from pathlib import Path
@@ -581,6 +582,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `acldss ... | head` ends quietly
+    os.umask(0o077)  # health data: every file acldss writes (database, queue, reports) is its user's alone
     args = parser().parse_args(argv)
     try:
         return args.func(args)

@@ -45,10 +45,16 @@ class Settings:
 
 
 def _secret(data_dir: Path) -> str:
+    """The data folder's secret key, made on first use with mode 0600 from its creation (a
+    chmod after writing would leave a moment when others may read it)."""
     path = data_dir / "secret_key"
-    if not path.exists():
-        path.write_text(secrets.token_hex(32))
-        path.chmod(0o600)
+    try:
+        descriptor = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except FileExistsError:
+        path.chmod(0o600)  # one made by an older version with the umask's mode
+        return path.read_text().strip()
+    with os.fdopen(descriptor, "w") as handle:
+        handle.write(secrets.token_hex(32))
     return path.read_text().strip()
 
 
@@ -56,7 +62,8 @@ def _secret(data_dir: Path) -> str:
 def settings() -> Settings:
     env = os.environ
     data_dir = Path(env.get("ACLDSS_DATA_DIR", "var")).resolve()
-    data_dir.mkdir(parents=True, exist_ok=True)
+    data_dir.mkdir(mode=0o700, parents=True, exist_ok=True)
+    data_dir.chmod(0o700)  # the patients' database and the secret key: this user's alone
     return Settings(
         data_dir=data_dir,
         database_url=env.get("ACLDSS_DATABASE_URL") or f"sqlite:///{data_dir / 'acldss.db'}",

@@ -1,4 +1,5 @@
-"""The queue: SqliteHuey in the data folder by default, RedisHuey for a redis:// URL."""
+"""The queue: SqliteHuey in the data folder by default, RedisHuey for a redis:// URL; its
+messages JSON, never pickle (``serializer.py``)."""
 
 from __future__ import annotations
 
@@ -6,13 +7,14 @@ from huey import RedisHuey, SqliteHuey
 
 from ..config import settings
 from .run import run_job
+from .serializer import JsonSerializer
 
 
 def _make_huey():
     url = settings().queue_url
     if url.startswith(("redis://", "rediss://")):
-        return RedisHuey("acldss", url=url)
-    return SqliteHuey("acldss", filename=url.removeprefix("sqlite:///"))
+        return RedisHuey("acldss", url=url, serializer=JsonSerializer())
+    return SqliteHuey("acldss", filename=url.removeprefix("sqlite:///"), serializer=JsonSerializer())
 
 
 HUEY = _make_huey()
