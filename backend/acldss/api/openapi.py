@@ -16,14 +16,14 @@ def _common_errors(path: str, operation: dict) -> list[int]:
     if "{" in path:
         codes.append(404)  # an unknown (or someone else's) id
     if "requestBody" in operation:
-        codes.append(413)  # BodyLimit answers before any route runs
+        codes += [400, 413]  # a body that is not text of its type; BodyLimit answers before any route runs
     if path.startswith("/api/"):
         codes.append(503)  # the database is down
     return codes
 
 
 def document_common_errors(app: FastAPI) -> None:
-    """Declares in OpenAPI the error codes every route of a kind can answer (a body's 413,
+    """Declares in OpenAPI the error codes every route of a kind can answer (a body's 400 and 413,
     a path id's 404, a credential's 401, the database's 503), so none is undocumented."""
     build = app.openapi
 

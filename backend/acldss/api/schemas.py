@@ -26,7 +26,8 @@ def _in_utc(moment: datetime) -> datetime:
 # every moment the API sends is in UTC with its offset (RFC 3339)
 Moment = Annotated[datetime, AfterValidator(_in_utc)]
 
-ERRORS = {401: "not logged in, or the token is unknown, expired or revoked, or its user disabled",
+ERRORS = {400: "the body could not be read as the declared content type (not UTF-8 JSON, or not a form)",
+          401: "not logged in, or the token is unknown, expired or revoked, or its user disabled",
           403: "forbidden: only an admin may do this, or the current password is wrong",
           404: "no such resource, or not yours (so its existence does not leak)",
           409: "the request conflicts with the resource's state", 413: "the request body is too large",
