@@ -12,7 +12,7 @@ from sqlalchemy import delete, select
 from ...config import settings
 from ...db.accounts import UsernameTaken, create_user, hash_password, verify_login, verify_password
 from ...db.models import Token, TokenKind, User, now
-from ..deps import CurrentUser, Presented, SessionDep, admin, in_range
+from ..deps import CurrentUser, Presented, SessionDep, admin, audit, in_range
 from ..schemas import (
     ApiKeyCreated,
     ApiKeyIn,
@@ -49,14 +49,19 @@ def login(form: Annotated[OAuth2PasswordRequestForm, Depends()], request: Reques
                             headers={"WWW-Authenticate": "Bearer"})
     succeeded(attempt, form.username)
     token, digest = new_token("s")
-    session.add(Token(user_id=user.id, token_hash=digest, kind=TokenKind.SESSION,
-                      expires_at=now() + timedelta(hours=settings().token_hours)))
+    row = Token(user_id=user.id, token_hash=digest, kind=TokenKind.SESSION,
+                expires_at=now() + timedelta(hours=settings().token_hours))
+    session.add(row)
+    session.flush()
+    audit(session, user, "create", "session", row.id)
     return TokenOut(access_token=token)
 
 
 @router.post("/auth/logout", status_code=204)
 async def logout(presented: Presented, session: SessionDep):
     """Revokes the token this request carries (a log-in or an API key): it stops working at once."""
+    audit(session, presented[0], "delete", "session" if presented[1].kind == TokenKind.SESSION else "api_key",
+          presented[1].id)
     session.delete(presented[1])
     return Response(status_code=204)
 
@@ -69,6 +74,7 @@ async def create_api_key(body: ApiKeyIn, user: CurrentUser, session: SessionDep)
                 expires_at=now() + timedelta(days=settings().api_key_days))
     session.add(row)
     session.flush()
+    audit(session, user, "create", "api_key", row.id)
     return ApiKeyCreated(access_token=token, id=row.id, name=body.name, expires_at=row.expires_at)
 
 
@@ -79,6 +85,7 @@ def _keys(user: User):
 @router.get("/auth/api-keys", response_model=list[ApiKeyOut])
 async def list_api_keys(user: CurrentUser, session: SessionDep):
     """Your API keys (never the keys themselves), oldest first."""
+    audit(session, user, "read", "api_keys")
     return [ApiKeyOut(id=k.id, name=k.name, created_at=k.created_at, last_used_at=k.last_used_at,
                       expires_at=k.expires_at) for k in session.scalars(_keys(user).order_by(Token.id))]
 
@@ -88,12 +95,14 @@ async def delete_api_key(key_id: int, user: CurrentUser, session: SessionDep):
     key = session.scalar(_keys(user).where(Token.id == key_id)) if in_range(key_id) else None
     if key is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"you have no API key {key_id}")
+    audit(session, user, "delete", "api_key", key.id)
     session.delete(key)
     return Response(status_code=204)
 
 
 @router.get("/users/me", response_model=UserOut)
-async def me(user: CurrentUser):
+async def me(user: CurrentUser, session: SessionDep):
+    audit(session, user, "read", "user", user.id)
     return user_out(user)
 
 
@@ -106,15 +115,17 @@ def change_password(body: PasswordChange, presented: Presented, session: Session
     user.password_hash = hash_password(body.new_password)
     session.execute(delete(Token).where(Token.user_id == user.id, Token.kind == TokenKind.SESSION,
                                         Token.id != current.id))
+    audit(session, user, "update", "password", user.id)
     return Response(status_code=204)
 
 
 @router.post("/users", response_model=UserOut, status_code=201, responses=errors(403, 409))
-def post_user(body: UserIn, _: Annotated[User, Depends(admin)], session: SessionDep):
+def post_user(body: UserIn, acting: Annotated[User, Depends(admin)], session: SessionDep):
     try:
         user = create_user(session, body.username, body.password, body.role)
     except UsernameTaken as err:
         raise HTTPException(status.HTTP_409_CONFLICT, str(err)) from None
+    audit(session, acting, "create", "user", user.id)
     return user_out(user)
 
 
@@ -127,4 +138,5 @@ async def patch_user(user_id: int, body: UserPatch, acting: Annotated[User, Depe
     if user.id == acting.id and body.disabled:
         raise HTTPException(status.HTTP_409_CONFLICT, "an admin may not disable their own account")
     user.disabled = body.disabled
+    audit(session, acting, "update", "user", user.id)
     return user_out(user)

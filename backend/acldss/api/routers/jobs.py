@@ -10,7 +10,7 @@ from sqlalchemy.orm import Session
 
 from ...db.models import Job, JobKind, JobStatus, Role, User
 from ...jobs import state
-from ..deps import CurrentUser, PageDep, SessionDep
+from ..deps import CurrentUser, PageDep, SessionDep, audit
 from ..results import JobResult, stored_result
 from ..schemas import JobOut, Page, errors
 
@@ -48,12 +48,15 @@ async def list_jobs(page: PageDep, user: CurrentUser, session: SessionDep,
         query = query.where(Job.status == wanted)
     total = session.scalar(select(func.count()).select_from(query.subquery()))
     rows = session.scalars(query.order_by(Job.created_at).offset(offset).limit(limit)).all()
+    audit(session, user, "read", "jobs")
     return Page(items=[job_out(session, j) for j in rows], total=total, offset=offset, limit=limit)
 
 
 @router.get("/{job_id}", response_model=JobOut, responses=errors(404))
 async def read_job(job_id: str, user: CurrentUser, session: SessionDep):
-    return job_out(session, _owned(session, user, job_id))
+    job = _owned(session, user, job_id)
+    audit(session, user, "read", "job", job.id, job.patient_id)
+    return job_out(session, job)
 
 
 @router.post("/{job_id}/cancel", response_model=JobOut, responses=errors(404))
@@ -61,6 +64,7 @@ async def cancel_job(job_id: str, user: CurrentUser, session: SessionDep):
     job = _owned(session, user, job_id)
     state.request_cancel(session, job)
     session.flush()
+    audit(session, user, "update", "job", job.id, job.patient_id)
     return job_out(session, job)
 
 
@@ -70,4 +74,5 @@ async def read_result(job_id: str, user: CurrentUser, session: SessionDep):
     job = _owned(session, user, job_id)
     if job.status != JobStatus.SUCCEEDED:
         raise HTTPException(status.HTTP_409_CONFLICT, f"the job is {job.status}")
+    audit(session, user, "read", "job_result", job.id, job.patient_id)
     return stored_result(session, job_id)

@@ -44,6 +44,7 @@ async def list_models(user: CurrentUser, session: SessionDep):
     for row in session.scalars(_visible(session, user).order_by(KneeModelRow.id)).all():
         items.append(ModelOut(content_hash=row.content_hash, kind=row.kind, patient_id=row.patient_id,
                               job_id=row.job_id, created_at=row.created_at, url=f"/api/v1/models/{row.content_hash}"))
+    audit(session, user, "read", "models")
     return Page[ModelOut](items=items, total=len(items), offset=0, limit=len(items))
 
 

@@ -150,7 +150,8 @@ async def read_mri(patient_id: int, user: CurrentUser, session: SessionDep):
 def _start(session, user, kind, patient_id, inputs, key, response) -> JobCreated:
     job, created = state.create(session, kind, user.id, patient_id, inputs, key)
     session.flush()
-    audit(session, user, "create", f"{kind}_job", job.id, patient_id)
+    # a replay (the same Idempotency-Key) creates nothing: it reads the job made before
+    audit(session, user, "create" if created else "read", f"{kind}_job", job.id, patient_id)
     session.commit()  # the row exists before a worker can look for it
     if created:
         enqueue(job.id)

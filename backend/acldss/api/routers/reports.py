@@ -92,6 +92,7 @@ def _batch(session: Session, user: User, batch_id: str) -> list[Job]:
 @router.get("/api/v1/reports/batch/{batch_id}", response_model=BatchOut, responses=errors(404))
 async def read_batch(batch_id: str, user: CurrentUser, session: SessionDep) -> BatchOut:
     jobs = _batch(session, user, batch_id)
+    audit(session, user, "read", "report_batch", batch_id)
     results = {r.job_id: ReportJobResult.model_validate(r.data)
                for r in session.scalars(select(Result).where(Result.job_id.in_([j.id for j in jobs])))}
     rows = []
@@ -111,6 +112,7 @@ async def read_batch(batch_id: str, user: CurrentUser, session: SessionDep) -> B
                              "content": {"text/csv": {"schema": {"type": "string"}}}}, **errors(404)})
 async def batch_summary(batch_id: str, user: CurrentUser, session: SessionDep):
     listing = await read_batch(batch_id, user, session)
+    audit(session, user, "read", "report_summary", batch_id)
     out = io.StringIO()
     writer = csv.DictWriter(out, SUMMARY_COLUMNS, extrasaction="ignore")
     writer.writeheader()
