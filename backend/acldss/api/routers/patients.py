@@ -27,6 +27,7 @@ from ..schemas import (
     PlanRequest,
     errors,
 )
+from .viewer import stop_viewers
 
 router = APIRouter(prefix="/api/v1/patients", tags=["patients"])
 
@@ -95,7 +96,9 @@ async def update_patient(patient_id: int, body: PatientIn, user: CurrentUser,
 async def delete_patient(patient_id: int, user: CurrentUser, session: SessionDep):
     patient = owned_patient(session, user, patient_id)
     audit(session, user, "delete", "patient", patient_id, patient_id)
+    plans = [job.id for job in _jobs_of(session, patient_id, JobKind.PLAN)]
     session.delete(patient)
+    stop_viewers(plans)  # their links answer 404 from now on (the jobs go with the patient)
     return Response(status_code=204)
 
 

@@ -5,7 +5,7 @@ token that opens that one plan (made by a logged-in user who may see the patient
 from __future__ import annotations
 
 import asyncio
-from datetime import timedelta
+from datetime import datetime, timedelta
 
 import httpx
 import websockets
@@ -41,27 +41,40 @@ async def open_viewer(patient_id: int, job_id: str, user: CurrentUser, session: 
     return ViewerLink(url=f"/viewer/{token}/", expires_in_s=TOKEN_MINUTES * 60)
 
 
-def _plan_for(token: str) -> str:
-    """The plan job a viewer token opens; raises 404 for an unknown or expired token."""
+def _plan_for(token: str) -> tuple[str, datetime]:
+    """The plan job a viewer token opens and when the token expires; raises 404 for an
+    unknown or expired token, or a plan that is gone (its patient deleted)."""
     with new_session() as session:
         row = session.scalar(select(Token).where(Token.token_hash == token_hash(token), Token.kind == TokenKind.VIEWER))
-        if row is None or as_utc(row.expires_at) < now():
+        if row is None or as_utc(row.expires_at) < now() or session.get(Job, row.name) is None:
             raise HTTPException(status.HTTP_404_NOT_FOUND, "this viewer link is unknown or has expired")
-        return row.name
+        return row.name, as_utc(row.expires_at)
 
 
-def _viewer_port(job_id: str) -> int:
+def _viewer_port(job_id: str, until: datetime) -> int:
     def load_plan() -> PlanResult:
         with new_session() as session:
             return PlanResult.model_validate(stored_data(session, job_id))
 
-    return VIEWERS.port(job_id, load_plan)
+    return VIEWERS.port(job_id, load_plan, until)
+
+
+def stop_viewers(job_ids) -> None:
+    """Stop the viewers of these plans (their patient was deleted)."""
+    VIEWERS.stop(job_ids)
+
+
+def _same_origin(websocket: WebSocket) -> bool:
+    """A browser's socket must come from this service's own pages (no other site may open a
+    viewer with a link it got hold of); a client without an Origin is not a browser."""
+    origin, host = websocket.headers.get("origin"), websocket.headers.get("host")
+    return origin is None or origin in (f"http://{host}", f"https://{host}")
 
 
 @router.get("/viewer/{token}/{path:path}", include_in_schema=False)
 async def viewer_page(token: str, path: str = ""):
-    job_id = await asyncio.to_thread(_plan_for, token)
-    port = await asyncio.to_thread(_viewer_port, job_id)
+    job_id, until = await asyncio.to_thread(_plan_for, token)
+    port = await asyncio.to_thread(_viewer_port, job_id, until)
     async with httpx.AsyncClient() as client:
         upstream = await client.get(f"http://127.0.0.1:{port}/{path}")
     return Response(upstream.content, status_code=upstream.status_code,
@@ -70,12 +83,17 @@ async def viewer_page(token: str, path: str = ""):
 
 @router.websocket("/viewer/{token}")
 async def viewer_socket(websocket: WebSocket, token: str):
+    """The viewer's websocket relayed to its viser server, closed when the token expires
+    (4401); refused (HTTP 403 at the handshake) for another site's page or an unknown token."""
+    if not _same_origin(websocket):
+        await websocket.close(code=4403)
+        return
     try:
-        job_id = await asyncio.to_thread(_plan_for, token)
+        job_id, until = await asyncio.to_thread(_plan_for, token)
     except HTTPException:
         await websocket.close(code=4404)
         return
-    port = await asyncio.to_thread(_viewer_port, job_id)
+    port = await asyncio.to_thread(_viewer_port, job_id, until)
     protocols = websocket.scope.get("subprotocols") or []
     await websocket.accept(subprotocol=protocols[0] if protocols else None)
     async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=protocols or None,
@@ -95,6 +113,9 @@ async def viewer_socket(websocket: WebSocket, token: str):
                 return
 
         tasks = [asyncio.create_task(down()), asyncio.create_task(up())]
-        _, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        left_s = max((until - now()).total_seconds(), 0.0)
+        done, pending = await asyncio.wait(tasks, timeout=left_s, return_when=asyncio.FIRST_COMPLETED)
+        if not done:  # the token ran out with the socket open: say so before the relay stops
+            await websocket.close(code=4401, reason="the viewer link has expired")
         for task in pending:
             task.cancel()

@@ -1,0 +1,88 @@
+"""The viewer's link over HTTP and its websocket on a started server: another site's page
+is refused, an open socket is closed when its link expires, and a deleted patient's
+viewer answers 404."""
+
+from datetime import timedelta
+
+import httpx
+import pytest
+import viser
+import websockets.sync.client
+from acldss.db.models import Token, TokenKind, now
+from service import Service, environment, free_port, patient_of, wait_for
+from sqlalchemy import create_engine, update
+from test_api import INJURED, PATIENT, SMALL_PLAN
+from websockets.exceptions import ConnectionClosed, InvalidStatus
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory):
+    svc = Service(environment(tmp_path_factory.mktemp("viewer"), "sqlite"), free_port())
+    svc.serve(workers=1)
+    yield svc
+    svc.stop()
+
+
+@pytest.fixture(scope="module")
+def planned(service):
+    doctor = service.user("dr-view", "clinician")
+    pid = patient_of(doctor, PATIENT)["id"]
+    assert doctor.post(f"/api/v1/patients/{pid}/lachman-tests", json=INJURED).status_code == 201
+    calibrated = wait_for(doctor, doctor.post(f"/api/v1/patients/{pid}/calibrations",
+                                              json={"starts": 2}).json()["status_url"])
+    assert calibrated["status"] == "succeeded"
+    plan = wait_for(doctor, doctor.post(f"/api/v1/patients/{pid}/plans", json=SMALL_PLAN).json()["status_url"])
+    assert plan["status"] == "succeeded"
+    return doctor, pid, plan["id"]
+
+
+def link(doctor, pid, plan_id) -> str:
+    opened = doctor.post(f"/api/v1/patients/{pid}/plans/{plan_id}/viewer")
+    assert opened.status_code == 201, opened.text
+    return opened.json()["url"].rstrip("/")
+
+
+def connect(service, url, **options):
+    """A socket as viser's own client opens it (its protocol version, messages unbounded)."""
+    return websockets.sync.client.connect(f"ws://127.0.0.1:{service.port}{url}", max_size=None,
+                                          subprotocols=[f"viser-v{viser.__version__}"], **options)
+
+
+def close_code(socket) -> int:
+    with pytest.raises(ConnectionClosed) as closed:
+        while True:
+            socket.recv(timeout=30)
+    return closed.value.rcvd.code
+
+
+def test_another_sites_page_may_not_open_the_socket(service, planned):
+    url = link(*planned)
+    with pytest.raises(InvalidStatus) as refused:
+        connect(service, url, origin="https://evil.example")
+    assert refused.value.response.status_code == 403
+    own = connect(service, url, origin=f"http://127.0.0.1:{service.port}")
+    own.recv(timeout=30)  # the scene begins to arrive
+    own.close()
+
+
+def test_an_open_socket_closes_when_its_link_expires(service, planned):
+    url = link(*planned)
+    engine = create_engine(f"sqlite:///{service.env['ACLDSS_DATA_DIR']}/acldss.db")
+    with engine.begin() as connection:  # the link now has three seconds left
+        connection.execute(update(Token).where(Token.kind == TokenKind.VIEWER)
+                           .values(expires_at=now() + timedelta(seconds=3)))
+    engine.dispose()
+    with connect(service, url) as socket:
+        assert close_code(socket) == 4401
+    assert httpx.get(f"{service.url}{url}/").status_code == 404
+
+
+def test_a_deleted_patients_viewer_is_gone(service, planned):
+    doctor, pid, plan_id = planned
+    url = link(doctor, pid, plan_id)
+    assert httpx.get(f"{service.url}{url}/", timeout=60).status_code == 200
+    assert doctor.delete(f"/api/v1/patients/{pid}").status_code == 204
+    assert httpx.get(f"{service.url}{url}/").status_code == 404
+    with pytest.raises(InvalidStatus) as refused:
+        connect(service, url)
+    assert refused.value.response.status_code == 403
