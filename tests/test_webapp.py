@@ -135,12 +135,15 @@ def test_from_log_in_to_plan_result(service, page):
     report = download.value
     assert Path(report.path()).read_bytes()[:4] == b"%PDF" and report.suggested_filename.endswith(".pdf")
 
+    connected = []  # viser's client logs its connection in the frame's console
+    page.on("console", lambda m: m.text.startswith("Connected!") and connected.append(m.text))
     page.click("#open-viewer")
     page.wait_for_selector("#viewer-box iframe")
     assert page.get_attribute("#viewer-box iframe", "src").startswith("/viewer/")
     page.wait_for_timeout(3000)
     shot(page, "plan-viewer")
     assert not page.csp_violations
+    assert connected  # the frame's client reached its viser server through the API's relay
 
 
 def test_patient_search_by_code(service, page):
