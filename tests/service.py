@@ -138,3 +138,16 @@ def wait_for(client: httpx.Client, job_url: str, timeout_s: float = 240, until=(
             return job
         time.sleep(0.3)
     raise AssertionError(f"job did not finish: {job}")
+
+
+def planned_patient(service: Service, username: str, patient: dict, test: dict, plan: dict) -> tuple:
+    """A clinician's patient with one Lachman test, calibrated (2 starts) and planned through
+    the API: (the clinician's client, the patient's id, the finished plan job)."""
+    doctor = service.user(username, "clinician")
+    pid = patient_of(doctor, patient)["id"]
+    assert doctor.post(f"/api/v1/patients/{pid}/lachman-tests", json=test).status_code == 201
+    job = wait_for(doctor, doctor.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 2}).json()["status_url"])
+    assert job["status"] == "succeeded", job
+    job = wait_for(doctor, doctor.post(f"/api/v1/patients/{pid}/plans", json=plan).json()["status_url"])
+    assert job["status"] == "succeeded", job
+    return doctor, pid, job

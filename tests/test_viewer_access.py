@@ -9,7 +9,7 @@ import pytest
 import viser
 import websockets.sync.client
 from acldss.db.models import Token, TokenKind, now
-from service import Service, environment, free_port, patient_of, wait_for
+from service import Service, environment, free_port, planned_patient
 from sqlalchemy import create_engine, update
 from test_api import INJURED, PATIENT, SMALL_PLAN
 from websockets.exceptions import ConnectionClosed, InvalidStatus
@@ -25,14 +25,7 @@ def service(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def planned(service):
-    doctor = service.user("dr-view", "clinician")
-    pid = patient_of(doctor, PATIENT)["id"]
-    assert doctor.post(f"/api/v1/patients/{pid}/lachman-tests", json=INJURED).status_code == 201
-    calibrated = wait_for(doctor, doctor.post(f"/api/v1/patients/{pid}/calibrations",
-                                              json={"starts": 2}).json()["status_url"])
-    assert calibrated["status"] == "succeeded"
-    plan = wait_for(doctor, doctor.post(f"/api/v1/patients/{pid}/plans", json=SMALL_PLAN).json()["status_url"])
-    assert plan["status"] == "succeeded"
+    doctor, pid, plan = planned_patient(service, "dr-view", PATIENT, INJURED, SMALL_PLAN)
     return doctor, pid, plan["id"]
 
 

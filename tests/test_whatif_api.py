@@ -10,7 +10,7 @@ import pytest
 from acldss.knee.model import compile_model
 from acldss.knee.schema import loads_spec
 from acldss.planning.explore import Position, what_if
-from service import Service, environment, free_port, wait_for
+from service import Service, environment, free_port, planned_patient, wait_for
 
 PATIENT = {"code": "WHATIF-1", "birth_year": 1990, "sex": "male", "height_m": 1.80, "mass_kg": 80.0,
            "injured_side": "right"}
@@ -31,13 +31,7 @@ def service(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def planned(service):
-    doctor = service.user("dr-what", "clinician")
-    pid = doctor.post("/api/v1/patients", json=PATIENT).json()["id"]
-    assert doctor.post(f"/api/v1/patients/{pid}/lachman-tests", json=INJURED).status_code == 201
-    job = wait_for(doctor, doctor.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 2}).json()["status_url"])
-    assert job["status"] == "succeeded", job
-    job = wait_for(doctor, doctor.post(f"/api/v1/patients/{pid}/plans", json=PLAN).json()["status_url"])
-    assert job["status"] == "succeeded", job
+    doctor, pid, job = planned_patient(service, "dr-what", PATIENT, INJURED, PLAN)
     return doctor, pid, job["id"], doctor.get(job["result_url"]).json()
 
 
