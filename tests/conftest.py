@@ -3,6 +3,7 @@ from pathlib import Path
 import pytest
 from acldss.knee.model import acl_deficient, load_model, with_spec
 from acldss.knee.schema import ANATOMIC_MODEL, Gravity
+from service import PATIENT, clinician_made_by, patient_of
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 
@@ -42,3 +43,19 @@ def shared_testdata():
     if not path.is_dir():
         pytest.fail(f"shared test data not found at {path}")
     return path
+
+
+# A module's started server is its own ``service`` fixture; these build on whichever it is.
+@pytest.fixture(scope="module")
+def admin(service):
+    return service.user("admin", "admin")
+
+
+@pytest.fixture(scope="module")
+def clinician(service, admin):
+    return clinician_made_by(admin, service, "dr-a")
+
+
+@pytest.fixture(scope="module")
+def patient(clinician):
+    return patient_of(clinician, PATIENT)

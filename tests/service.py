@@ -52,6 +52,20 @@ def environment(data_dir: Path, backend: str, **extra) -> dict:
 READY_WITHIN_S = 120  # a loaded 2-core machine imports the engine slowly
 
 
+# records the HTTP tests send: a patient, the injured and the healthy knee's Lachman tests, a small plan
+PATIENT = {"code": "KNEE-017", "birth_year": 1994, "sex": "female", "height_m": 1.68, "mass_kg": 61.0,
+           "injured_side": "left"}
+INJURED = {"device": "KT-1000", "flexion_deg": 25, "knee": "injured", "date": "2026-11-02",
+           "points": [{"force_n": 0, "anterior_translation_mm": 0.0}, {"force_n": 30, "anterior_translation_mm": 3.4},
+                      {"force_n": 67, "anterior_translation_mm": 7.4}, {"force_n": 89, "anterior_translation_mm": 9.0},
+                      {"force_n": 134, "anterior_translation_mm": 11.8}]}
+HEALTHY = {**INJURED, "knee": "contralateral",
+           "points": [{"force_n": 0, "anterior_translation_mm": 0.0}, {"force_n": 67, "anterior_translation_mm": 3.4},
+                      {"force_n": 89, "anterior_translation_mm": 3.9}, {"force_n": 134, "anterior_translation_mm": 4.7}]}
+SMALL_PLAN = {"options": {"bundles": ["single", "double"], "tibial_offsets_mm": [[0, 0], [-5, 0]],
+                          "tensions": [{"pretension_n": 20}]}}
+
+
 @dataclass
 class Service:
     env: dict

@@ -6,20 +6,19 @@ import pytest
 from acldss.calibration import CalibrationSummary
 from acldss.db.models import AuditEntry
 from acldss.planning.result import PlanResult
-from service import Service, clinician_made_by, environment, free_port, patient_of, reset_postgres, reset_redis, wait_for
+from service import (
+    HEALTHY,
+    INJURED,
+    PATIENT,
+    SMALL_PLAN,
+    Service,
+    environment,
+    free_port,
+    reset_postgres,
+    reset_redis,
+    wait_for,
+)
 from sqlalchemy import create_engine, func, select
-
-PATIENT = {"code": "KNEE-017", "birth_year": 1994, "sex": "female", "height_m": 1.68, "mass_kg": 61.0,
-           "injured_side": "left"}
-INJURED = {"device": "KT-1000", "flexion_deg": 25, "knee": "injured", "date": "2026-11-02",
-           "points": [{"force_n": 0, "anterior_translation_mm": 0.0}, {"force_n": 30, "anterior_translation_mm": 3.4},
-                      {"force_n": 67, "anterior_translation_mm": 7.4}, {"force_n": 89, "anterior_translation_mm": 9.0},
-                      {"force_n": 134, "anterior_translation_mm": 11.8}]}
-HEALTHY = {**INJURED, "knee": "contralateral",
-           "points": [{"force_n": 0, "anterior_translation_mm": 0.0}, {"force_n": 67, "anterior_translation_mm": 3.4},
-                      {"force_n": 89, "anterior_translation_mm": 3.9}, {"force_n": 134, "anterior_translation_mm": 4.7}]}
-SMALL_PLAN = {"options": {"bundles": ["single", "double"], "tibial_offsets_mm": [[0, 0], [-5, 0]],
-                          "tensions": [{"pretension_n": 20}]}}
 
 
 @pytest.fixture(scope="module", params=["sqlite", "postgresql"])
@@ -32,21 +31,6 @@ def service(request, tmp_path_factory):
     svc.serve(workers=1)
     yield svc
     svc.stop()
-
-
-@pytest.fixture(scope="module")
-def admin(service):
-    return service.user("admin", "admin")
-
-
-@pytest.fixture(scope="module")
-def clinician(service, admin):
-    return clinician_made_by(admin, service, "dr-a")
-
-
-@pytest.fixture(scope="module")
-def patient(clinician):
-    return patient_of(clinician, PATIENT)
 
 
 def test_whole_flow_from_patient_to_plan(service, clinician, patient):

@@ -7,9 +7,8 @@ import time
 
 import pytest
 from acldss.db.models import AuditEntry
-from service import Service, environment, free_port, wait_for
+from service import INJURED, PATIENT, SMALL_PLAN, Service, environment, free_port, wait_for
 from sqlalchemy import create_engine, func, select
-from test_api import INJURED, PATIENT, SMALL_PLAN
 
 
 @pytest.fixture(scope="module")

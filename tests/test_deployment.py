@@ -10,8 +10,7 @@ import pytest
 import yaml
 from acldss.jobs.queue import HUEY, execute
 from acldss.jobs.serializer import JsonSerializer
-from service import Service, environment, free_port, patient_of
-from test_api import INJURED, PATIENT
+from service import INJURED, PATIENT, Service, environment, free_port, patient_of
 
 ROOT = Path(__file__).resolve().parents[1]
 

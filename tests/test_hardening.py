@@ -11,9 +11,8 @@ from pathlib import Path
 import httpx
 import pytest
 from acldss.db.models import Token
-from service import Service, clinician_made_by, environment, free_port, patient_of, reset_postgres, reset_redis, wait_for
+from service import INJURED, PATIENT, Service, environment, free_port, reset_postgres, reset_redis, wait_for
 from sqlalchemy import create_engine, update
-from test_api import INJURED, PATIENT
 
 FRONTEND = Path(__file__).resolve().parents[1] / "frontend"
 
@@ -30,21 +29,6 @@ def service(request, tmp_path_factory):
     svc.serve(workers=1)
     yield svc
     svc.stop()
-
-
-@pytest.fixture(scope="module")
-def admin(service):
-    return service.user("admin", "admin")
-
-
-@pytest.fixture(scope="module")
-def clinician(service, admin):
-    return clinician_made_by(admin, service, "dr-h")
-
-
-@pytest.fixture(scope="module")
-def patient(clinician):
-    return patient_of(clinician, PATIENT)
 
 
 def refused(response: httpx.Response, field: str) -> bool:
@@ -179,7 +163,7 @@ def database(service):
 
 
 def test_logout_revokes_the_presented_token_at_once(service, clinician):
-    session = service.login("dr-h")
+    session = service.login("dr-a")
     assert session.get("/api/v1/users/me").status_code == 200
     assert session.post("/api/v1/auth/logout").status_code == 204
     assert all(session.get("/api/v1/users/me").status_code == 401 for _ in range(4))  # on every API process

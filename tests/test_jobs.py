@@ -10,9 +10,8 @@ from acldss.db.migrate import upgrade
 from acldss.db.models import Base, Job, Result
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
-from service import POSTGRES_URL, Service, environment, free_port, reset_postgres, reset_redis, wait_for
+from service import INJURED, PATIENT, POSTGRES_URL, Service, environment, free_port, reset_postgres, reset_redis, wait_for
 from sqlalchemy import create_engine, func, select, text
-from test_api import INJURED, PATIENT
 
 
 def database(service: Service):

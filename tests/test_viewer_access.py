@@ -9,9 +9,8 @@ import pytest
 import viser
 import websockets.sync.client
 from acldss.db.models import Token, TokenKind, now
-from service import Service, environment, free_port, planned_patient
+from service import INJURED, PATIENT, SMALL_PLAN, Service, environment, free_port, planned_patient
 from sqlalchemy import create_engine, update
-from test_api import INJURED, PATIENT, SMALL_PLAN
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
 
