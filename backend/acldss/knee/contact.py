@@ -132,6 +132,15 @@ def _clear_of(cell_center, cell_radius, sphere_center, sphere_radius):
 
 
 @njit(cache=True)
+def _face_gap(centroid, sphere_center, radius):
+    """The face centroid's offset from the condyle centre (dx, dy, dz), its distance, and
+    the face's depth in the condyle (negative where apart)."""
+    dx, dy, dz = centroid[0] - sphere_center[0], centroid[1] - sphere_center[1], centroid[2] - sphere_center[2]
+    dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+    return dx, dy, dz, dist, radius - dist
+
+
+@njit(cache=True)
 def contact_wrench(R, p, lin, omega, moving, every_face, c, depth, pressure, force, moment):
     """Force and moment (about the tibia origin, femur frame) of all faces on the tibia.
     With ``every_face`` it fills every face's ``depth`` and ``pressure``; without, it skips
@@ -167,9 +176,7 @@ def contact_wrench(R, p, lin, omega, moving, every_face, c, depth, pressure, for
             continue
         for index in range(cell_start[cell], cell_start[cell + 1]):
             f = cell_faces[index]
-            dx, dy, dz = centroids[f, 0] - s[0], centroids[f, 1] - s[1], centroids[f, 2] - s[2]
-            dist = np.sqrt(dx * dx + dy * dy + dz * dz)
-            d = radii[k] - dist
+            dx, dy, dz, dist, d = _face_gap(centroids[f], s, radii[k])
             depth[f] = d
             if d <= 0.0:
                 pressure[f] = 0.0
@@ -239,9 +246,7 @@ def contact_stiffness(R, p, dR, d2R, c, tau, jac):
             continue
         for index in range(cell_start[cell], cell_start[cell + 1]):
             f = cell_faces[index]
-            dx, dy, dz = centroids[f, 0] - s[0], centroids[f, 1] - s[1], centroids[f, 2] - s[2]
-            dist = np.sqrt(dx * dx + dy * dy + dz * dz)
-            d = radii[k] - dist
+            dx, dy, dz, dist, d = _face_gap(centroids[f], s, radii[k])
             if d <= 0.0:
                 continue
             pr = face_pressure(d, modulus[f], thickness[f], nonlinear)

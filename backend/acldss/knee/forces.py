@@ -165,9 +165,23 @@ def evaluate(model: KneeModel, q, v=None, load: ExternalLoad | None = None, grav
     if v is not None:
         ws.v[:] = np.atleast_2d(v)
     tau = ws.evaluate(v is not None, load, gravity, every_face=True)
-    strains = ws.lengths[:, : model.n_bundles] / model.bundles.zero_load_length - 1.0
-    return Evaluation(q, tau, ws.lengths, strains, ws.tensions,
+    return Evaluation(q, tau, ws.lengths, _strains(model, ws.lengths), ws.tensions,
                       ContactState(ws.contact_force, ws.contact_moment, ws.depth, ws.pressure))
+
+
+def bundle_states(model: KneeModel, q) -> tuple[np.ndarray, np.ndarray]:
+    """The bundles' strains and the elements' tensions (B,n), (B,E) at static poses ``q``:
+    ``evaluate`` without its per-face contact read-out, which a sweep's curves never use
+    and which costs most of a pose."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    ws = Workspace(model, q.shape[0])
+    ws.q[:] = q
+    ws.evaluate(False, None)
+    return _strains(model, ws.lengths), ws.tensions
+
+
+def _strains(model: KneeModel, lengths: np.ndarray) -> np.ndarray:
+    return lengths[:, : model.n_bundles] / model.bundles.zero_load_length - 1.0
 
 
 @njit(cache=True)

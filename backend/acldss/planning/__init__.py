@@ -15,7 +15,7 @@ import math
 import time
 
 from ..knee.equilibrium import ConvergenceError
-from ..knee.forces import evaluate
+from ..knee.forces import bundle_states
 from ..knee.model import KneeModel, acl_deficient
 from ..knee.names import ACL
 from ..knee.schema import dumps_spec
@@ -49,13 +49,13 @@ def simulate(knee: KneeModel, lachman_flexion_deg: float) -> Curves:
     """The curves a candidate is judged by, and the poses the viewer shows (read from the
     sweep's poses as arrays: a point per angle would cost more than the sweep)."""
     angles, poses = flexion_poses(knee, SWEEP_START_DEG, 0.0, 1.0)
-    sweep = evaluate(knee, poses)
+    strains, tensions = bundle_states(knee, poses)
     coordinates = [coordinates_clinical(q, knee.spec.side) for q in poses]
     test = lachman(knee, lachman_flexion_deg, list(DEFAULT_FORCES_N))
     return Curves(
         flexion_deg=angles.tolist(),
-        strain={name: sweep.strains[:, e].tolist() for e, name in enumerate(knee.bundles.names)},
-        force_n={name: sweep.tensions[:, e].tolist() for e, name in enumerate(knee.bundles.names)},
+        strain={name: strains[:, e].tolist() for e, name in enumerate(knee.bundles.names)},
+        force_n={name: tensions[:, e].tolist() for e, name in enumerate(knee.bundles.names)},
         coordinates={key: [c[key] for c in coordinates] for key in coordinates[0]},
         lachman=LachmanCurve(flexion_deg=lachman_flexion_deg, force_n=list(DEFAULT_FORCES_N),
                              anterior_translation_mm=test.translations_mm()))
