@@ -2,7 +2,9 @@
 # `docker compose up --scale worker=4`). The services run the same commands the tests
 # start natively (tests/service.py): `acldss serve --workers 0` and `acldss worker`.
 # The 3D viewer has no service of its own: viser has no login, so each plan's viewer runs
-# on 127.0.0.1 inside the api service and is reached through it (/viewer/<token>/).
+# on 127.0.0.1 inside the api service and is reached through the api's second listener,
+# port 8001 (/viewer/<token>/): an origin of its own, so the viewer's script cannot reach
+# the web app's token. Behind a proxy, give it its own host name (ACLDSS_VIEWER_ORIGIN).
 # Secrets come from the environment (or an .env file beside this one) and compose refuses
 # to start without them: ACLDSS_SECRET_KEY, ACLDSS_POSTGRES_PASSWORD, ACLDSS_REDIS_PASSWORD.
 # The API is published on 127.0.0.1 only: it speaks plain HTTP, so put the hospital's
@@ -48,9 +50,10 @@ services:
 
   api:
     <<: *acldss
-    command: ["acldss", "serve", "--host", "0.0.0.0", "--port", "8000", "--workers", "0"]
+    command: ["acldss", "serve", "--host", "0.0.0.0", "--port", "8000", "--viewer-port", "8001", "--workers", "0"]
     ports:
       - "127.0.0.1:8000:8000"
+      - "127.0.0.1:8001:8001"
     healthcheck:
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/readyz')"]
       interval: 10s

@@ -70,11 +70,17 @@ SMALL_PLAN = {"options": {"bundles": ["single", "double"], "tibial_offsets_mm": 
 class Service:
     env: dict
     port: int
+    viewer_port: int = field(default_factory=free_port)
     processes: list = field(default_factory=list)
 
     @property
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}"
+
+    @property
+    def viewer_url(self) -> str:
+        """The viewer's own listener (its own origin)."""
+        return f"http://127.0.0.1:{self.viewer_port}"
 
     def cli(self, *args, stdin: str = "") -> subprocess.CompletedProcess:
         return subprocess.run([sys.executable, "-m", "acldss.cli", *args], input=stdin, env=self.env,
@@ -87,7 +93,7 @@ class Service:
         return process
 
     def serve(self, workers: int = 1) -> None:
-        self.start("serve", "--port", str(self.port), "--workers", str(workers))
+        self.start("serve", "--port", str(self.port), "--viewer-port", str(self.viewer_port), "--workers", str(workers))
         deadline = time.monotonic() + READY_WITHIN_S
         while time.monotonic() < deadline:
             try:

@@ -106,18 +106,19 @@ def check_viewer(service, clinician, pid, plan_job):
     opened = clinician.post(f"/api/v1/patients/{pid}/plans/{plan_job}/viewer")
     assert opened.status_code == 201, opened.text
     url = opened.json()["url"]
-    page = httpx.get(f"{service.url}{url}", timeout=60)
+    assert url.startswith(f"{service.viewer_url}/viewer/")  # the viewer's own origin
+    page = httpx.get(url, timeout=60)
     assert page.status_code == 200 and "<html" in page.text[:200].lower()
-    client = ViserClient(url=f"ws://127.0.0.1:{service.port}{url.rstrip('/')}")
+    client = ViserClient(url=url.replace("http://", "ws://").rstrip("/"))
     try:
         messages = client.receive()
     finally:
         client.close()
     assert {"/femur", "/tibia/bone"} <= {m["name"] for m in messages if m["type"] == "MeshMessage"}
     assert any(m["type"] == "LineSegmentsMessage" and m["name"] == "/ligaments/graft_AM" for m in messages)
-    token = url.split("/")[2]
+    token = url.split("/")[4]
     assert httpx.get(f"{service.url}/api/v1/users/me", headers={"Authorization": f"Bearer {token}"}).status_code == 401
-    assert httpx.get(f"{service.url}/viewer/v_not-a-token/").status_code == 404
+    assert httpx.get(f"{service.viewer_url}/viewer/v_not-a-token/").status_code == 404
 
 
 def test_idempotency_key_returns_the_same_job(clinician, patient):

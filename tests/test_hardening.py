@@ -286,13 +286,14 @@ def test_security_headers_on_every_answer(service, clinician):
         assert not re.search(r"\son[a-z]+=|javascript:", path.read_text()), path  # no inline handlers
     answers = [page, httpx.get(f"{service.url}/vendor/plotly.min.js"), clinician.get("/api/v1/users/me"),
                clinician.get("/api/v1/patients/999999"), httpx.get(f"{service.url}/api/v1/patients"),
-               httpx.get(f"{service.url}/viewer/v_not-a-token/"),
+               httpx.get(f"{service.viewer_url}/viewer/v_not-a-token/"),
                clinician.post("/api/v1/patients", content=b"x" * 200_000)]
     assert [a.status_code for a in answers] == [200, 200, 200, 404, 401, 404, 413]
     for answer in answers:
         assert answer.headers["x-content-type-options"] == "nosniff", answer.url
         assert answer.headers["referrer-policy"] == "no-referrer"
-        assert "frame-ancestors 'self'" in answer.headers["content-security-policy"]
+        framing = service.url if answer is answers[5] else "'self'"  # the app's page frames the viewer
+        assert f"frame-ancestors {framing}" in answer.headers["content-security-policy"], answer.url
     for answer in answers[2:]:
         assert answer.headers["cache-control"] == "no-store", answer.url
     viewer = answers[5].headers["content-security-policy"]

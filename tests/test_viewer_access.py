@@ -1,5 +1,6 @@
-"""The viewer's link over HTTP and its websocket on a started server: another site's page
-is refused, an open socket is closed when its link expires, and a deleted patient's
+"""The viewer's link over HTTP and its websocket on a started server: the viewer answers
+on its own listener (its own origin) and the app's listener not at all, another site's
+page is refused, an open socket is closed when its link expires, and a deleted patient's
 viewer answers 404."""
 
 from datetime import timedelta
@@ -34,9 +35,9 @@ def link(doctor, pid, plan_id) -> str:
     return opened.json()["url"].rstrip("/")
 
 
-def connect(service, url, **options):
+def connect(url, **options):
     """A socket as viser's own client opens it (its protocol version, messages unbounded)."""
-    return websockets.sync.client.connect(f"ws://127.0.0.1:{service.port}{url}", max_size=None,
+    return websockets.sync.client.connect(url.replace("http://", "ws://"), max_size=None,
                                           subprotocols=[f"viser-v{viser.__version__}"], **options)
 
 
@@ -47,12 +48,31 @@ def close_code(socket) -> int:
     return closed.value.rcvd.code
 
 
+def test_the_viewer_has_a_listener_and_origin_of_its_own(service, planned):
+    url = link(*planned)
+    assert url.startswith(f"{service.viewer_url}/viewer/")
+    on_app = url.replace(service.viewer_url, service.url)
+    assert httpx.get(url + "/", timeout=60).status_code == 200
+    assert httpx.get(on_app + "/").status_code == 404  # the app's origin never serves viewer script
+    with pytest.raises(InvalidStatus):
+        connect(on_app)
+    assert httpx.get(f"{service.viewer_url}/api/v1/users/me", headers=planned[0].headers).status_code == 404
+    assert httpx.get(f"{service.viewer_url}/").status_code == 404  # nor the viewer's the web app
+    page = httpx.get(url + "/")
+    policy = dict(part.strip().split(" ", 1) for part in page.headers["content-security-policy"].split(";"))
+    assert policy["frame-ancestors"] == service.url and "x-frame-options" not in page.headers
+    app_policy = dict(part.strip().split(" ", 1)
+                      for part in httpx.get(f"{service.url}/").headers["content-security-policy"].split(";"))
+    assert app_policy["frame-src"] == service.viewer_url
+
+
 def test_another_sites_page_may_not_open_the_socket(service, planned):
     url = link(*planned)
-    with pytest.raises(InvalidStatus) as refused:
-        connect(service, url, origin="https://evil.example")
-    assert refused.value.response.status_code == 403
-    own = connect(service, url, origin=f"http://127.0.0.1:{service.port}")
+    for foreign in ("https://evil.example", service.url):  # the app's own pages hold no viewer
+        with pytest.raises(InvalidStatus) as refused:
+            connect(url, origin=foreign)
+        assert refused.value.response.status_code == 403
+    own = connect(url, origin=service.viewer_url)
     own.recv(timeout=30)  # the scene begins to arrive
     own.close()
 
@@ -64,17 +84,17 @@ def test_an_open_socket_closes_when_its_link_expires(service, planned):
         connection.execute(update(Token).where(Token.kind == TokenKind.VIEWER)
                            .values(expires_at=now() + timedelta(seconds=3)))
     engine.dispose()
-    with connect(service, url) as socket:
+    with connect(url) as socket:
         assert close_code(socket) == 4401
-    assert httpx.get(f"{service.url}{url}/").status_code == 404
+    assert httpx.get(f"{url}/").status_code == 404
 
 
 def test_a_deleted_patients_viewer_is_gone(service, planned):
     doctor, pid, plan_id = planned
     url = link(doctor, pid, plan_id)
-    assert httpx.get(f"{service.url}{url}/", timeout=60).status_code == 200
+    assert httpx.get(f"{url}/", timeout=60).status_code == 200
     assert doctor.delete(f"/api/v1/patients/{pid}").status_code == 204
-    assert httpx.get(f"{service.url}{url}/").status_code == 404
+    assert httpx.get(f"{url}/").status_code == 404
     with pytest.raises(InvalidStatus) as refused:
-        connect(service, url)
+        connect(url)
     assert refused.value.response.status_code == 403

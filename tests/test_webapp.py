@@ -139,11 +139,17 @@ def test_from_log_in_to_plan_result(service, page):
     page.on("console", lambda m: m.text.startswith("Connected!") and connected.append(m.text))
     page.click("#open-viewer")
     page.wait_for_selector("#viewer-box iframe")
-    assert page.get_attribute("#viewer-box iframe", "src").startswith("/viewer/")
+    assert page.get_attribute("#viewer-box iframe", "src").startswith(f"{service.viewer_url}/viewer/")
     page.wait_for_timeout(3000)
     shot(page, "plan-viewer")
     assert not page.csp_violations
     assert connected  # the frame's client reached its viser server through the API's relay
+    frame = next(f for f in page.frames if f.url.startswith(service.viewer_url))
+    reach = frame.evaluate("""() => {
+        let parent; try { parent = window.parent.sessionStorage.getItem("token"); } catch (e) { parent = e.name; }
+        return {parent, own: sessionStorage.getItem("token")}; }""")
+    assert reach == {"parent": "SecurityError", "own": None}  # the viewer's script cannot reach the token
+    assert page.evaluate('sessionStorage.getItem("token")')  # which the app holds
 
 
 def test_patient_search_by_code(service, page):

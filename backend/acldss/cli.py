@@ -319,12 +319,13 @@ def cmd_serve(args) -> int:
     import os
     import subprocess
 
-    import uvicorn
-
     from .config import settings
     from .db.migrate import upgrade
     from .jobs.worker import start_reaper_thread
 
+    # the app's processes read their listeners' ports from the environment (api/origins.py)
+    os.environ["ACLDSS_PORT"], os.environ["ACLDSS_VIEWER_PORT"] = str(args.port), str(args.viewer_port)
+    settings.cache_clear()
     upgrade()
     config = settings()
     env = {**os.environ, "ACLDSS_DATA_DIR": str(config.data_dir)}
@@ -336,14 +337,14 @@ def cmd_serve(args) -> int:
     start_reaper_thread()
     print(f"acldss: web app on http://{args.host}:{args.port}/, API on http://{args.host}:{args.port}/api/v1 "
           f"(OpenAPI at http://{args.host}:{args.port}/docs); "
-          f"plan viewers at http://{args.host}:{args.port}/viewer/<token>/ (POST .../plans/<job>/viewer for a link); "
+          f"plan viewers on their own origin http://{args.host}:{args.viewer_port}/viewer/<token>/ "
+          f"(POST .../plans/<job>/viewer for a link); "
           f"{args.workers} local worker(s); data in {config.data_dir}", flush=True)
     if not _has_users():
         print("no users yet: create the first admin with  acldss user create --username admin --role admin",
               flush=True)
     try:
-        uvicorn.run("acldss.api.app:create_app", factory=True, host=args.host, port=args.port,
-                    workers=args.api_workers, log_level="warning")
+        _run_listeners(args.host, args.port, args.viewer_port, args.api_workers)
     finally:
         if worker is not None and worker.poll() is None:
             worker.terminate()
@@ -352,6 +353,26 @@ def cmd_serve(args) -> int:
             except subprocess.TimeoutExpired:
                 worker.kill()
     return 0
+
+
+def _run_listeners(host: str, port: int, viewer_port: int, processes: int) -> None:
+    """The app's and the viewer's listeners served by the same processes (one app that tells
+    them apart by the port a request came in on: api/middleware.ListenerGate), so a plan's
+    viewer and the deletion of its patient meet in one process."""
+    import uvicorn
+    from uvicorn.supervisors import Multiprocess
+
+    config = uvicorn.Config("acldss.api.app:create_app", factory=True, host=host, port=port, workers=processes,
+                            log_level="warning")
+    sockets = [config.bind_socket(),
+               uvicorn.Config(config.app, host=host, port=viewer_port, log_level="warning").bind_socket()]
+    try:
+        if processes > 1:
+            Multiprocess(config, sockets=sockets).run()
+        else:
+            uvicorn.Server(config).run(sockets=sockets)
+    except KeyboardInterrupt:
+        pass
 
 
 def _read_plan(path: str):
@@ -483,7 +504,9 @@ def parser() -> argparse.ArgumentParser:
 
     serve = sub.add_parser("serve", help="migrate the database, start the API and local workers")
     serve.add_argument("--host", default="127.0.0.1")
-    serve.add_argument("--port", type=int, default=8000)
+    serve.add_argument("--port", type=int, default=8000, help="the web app and API (default 8000)")
+    serve.add_argument("--viewer-port", type=int, default=8001,
+                       help="the 3D viewer, on an origin of its own so its script cannot reach the app (default 8001)")
     serve.add_argument("--workers", type=int, default=2, help="local job workers (0: none)")
     serve.add_argument("--api-workers", type=int, default=2, help="API server processes (default 2)")
     serve.set_defaults(func=cmd_serve)

@@ -5,6 +5,10 @@ ACLDSS_DATABASE_URL   SQLAlchemy URL (default: SQLite file acldss.db in the data
 ACLDSS_QUEUE_URL      redis://... for RedisHuey; default: SQLite file queue.db in the data folder
 ACLDSS_SECRET_KEY     salt for token hashes (default: generated once into the data folder)
 ACLDSS_HOST, ACLDSS_PORT, ACLDSS_VIEWER_PORT
+                      the listeners: web app and API (default 8000), 3D viewer (default 8001)
+ACLDSS_APP_ORIGIN, ACLDSS_VIEWER_ORIGIN
+                      their public origins behind a reverse proxy (default: the request's host with
+                      the listener's port); the viewer must have an origin of its own (api/origins.py)
 ACLDSS_LEASE_SECONDS  how long a worker owns a running job between renewals (default 60)
 ACLDSS_TOKEN_HOURS    lifetime of a login token (default 12)
 ACLDSS_API_KEY_DAYS   lifetime of an API key (default 90)
@@ -33,6 +37,8 @@ class Settings:
     host: str
     port: int
     viewer_port: int
+    app_origin: str | None
+    viewer_origin: str | None
     lease_seconds: float
     token_hours: float
     api_key_days: float
@@ -71,7 +77,9 @@ def settings() -> Settings:
         secret_key=env.get("ACLDSS_SECRET_KEY") or _secret(data_dir),
         host=env.get("ACLDSS_HOST", "127.0.0.1"),
         port=int(env.get("ACLDSS_PORT", "8000")),
-        viewer_port=int(env.get("ACLDSS_VIEWER_PORT", "8080")),
+        viewer_port=int(env.get("ACLDSS_VIEWER_PORT", "8001")),
+        app_origin=env.get("ACLDSS_APP_ORIGIN", "").rstrip("/") or None,
+        viewer_origin=env.get("ACLDSS_VIEWER_ORIGIN", "").rstrip("/") or None,
         lease_seconds=float(env.get("ACLDSS_LEASE_SECONDS", "60")),
         token_hours=float(env.get("ACLDSS_TOKEN_HOURS", "12")),
         api_key_days=float(env.get("ACLDSS_API_KEY_DAYS", "90")),

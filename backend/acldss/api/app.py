@@ -17,7 +17,7 @@ from ..db.accounts import HashingBusy
 from ..db.session import engine
 from ..jobs.queue import reachable
 from .frontend import mount as mount_frontend
-from .middleware import BodyLimit, SecurityHeaders
+from .middleware import BodyLimit, ListenerGate, SecurityHeaders
 from .openapi import document_common_errors
 from .routers import auth, jobs, models, patients, reports, viewer, whatif
 from .schemas import Health, Readiness
@@ -41,7 +41,8 @@ def create_app() -> FastAPI:
     app = FastAPI(title="acldss", version="0.1.0",
                   description="ACL reconstruction decision support: patients, calibration, planning.")
     app.add_middleware(BodyLimit, limit=settings().max_body_bytes)
-    app.add_middleware(SecurityHeaders)  # outside BodyLimit: its 413s carry them too
+    app.add_middleware(ListenerGate)  # a path on the wrong listener reaches nothing
+    app.add_middleware(SecurityHeaders)  # outermost: the 413s and the gate's 404s carry them too
     for router in (auth.router, patients.router, jobs.router, models.router, reports.router, viewer.router,
                    whatif.router):
         app.include_router(router)

@@ -1,11 +1,31 @@
-"""The ASGI middleware every answer passes: a cap on request bodies (413) and the security
-headers (Content-Security-Policy per kind of page, nosniff, no referrer, framing by this
-origin only, no caching of patient data)."""
+"""The ASGI middleware every answer passes: each listener serves its own paths only, a cap
+on request bodies (413) and the security headers (Content-Security-Policy per kind of
+page, nosniff, no referrer, framing by the app's origin only, no caching of patient data)."""
 
 from __future__ import annotations
 
 from fastapi import HTTPException, status
 from fastapi.responses import JSONResponse
+
+from .origins import app_origin, on_viewer_listener, viewer_origin
+
+VIEWER_PATHS = "/viewer/"
+
+
+class ListenerGate:
+    """The viewer's listener answers the viewer's paths and nothing else, the app's listener
+    everything but them (404), so the viewer's script never shares the app's origin."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] in ("http", "websocket") and \
+                on_viewer_listener(scope) != scope["path"].startswith(VIEWER_PATHS):
+            if scope["type"] == "websocket":
+                return await send({"type": "websocket.close", "code": 4404})
+            return await JSONResponse({"detail": "not found on this listener"}, status_code=404)(scope, receive, send)
+        await self.app(scope, receive, send)
 
 
 class BodyLimit:
@@ -44,14 +64,14 @@ class BodyLimit:
 # /vendor/; Plotly needs no eval (its one Function() is a fallback for browsers without
 # globalThis) but sets inline styles on its SVG, hence style-src 'unsafe-inline'
 APP_POLICY = ("default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:; "
-              "connect-src 'self'; frame-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; "
+              "connect-src 'self'; frame-src {viewer}; object-src 'none'; base-uri 'none'; form-action 'self'; "
               "frame-ancestors 'self'")
 # viser's client is one inline script that unpacks WebAssembly and injects its bundle as
 # inline module script and style, then talks over a websocket: it works only with these
 VIEWER_POLICY = ("default-src 'self'; script-src 'self' 'unsafe-inline' 'unsafe-eval' 'wasm-unsafe-eval' blob:; "
                  "worker-src 'self' blob:; style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:; "
                  "font-src 'self' data:; connect-src 'self' ws: wss: data: blob:; object-src 'none'; "
-                 "base-uri 'self'; frame-ancestors 'self'")
+                 "base-uri 'self'; frame-ancestors {app}")
 # FastAPI's /docs and /redoc pages: an inline script and the Swagger UI / ReDoc bundles from jsDelivr
 DOCS_POLICY = ("default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
                "style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net https://fonts.googleapis.com; "
@@ -59,18 +79,19 @@ DOCS_POLICY = ("default-src 'self'; script-src 'self' 'unsafe-inline' https://cd
                "worker-src 'self' blob:; object-src 'none'; frame-ancestors 'self'")
 
 
-def _policy(path: str) -> str:
-    if path.startswith("/viewer/"):
-        return VIEWER_POLICY
-    if path in ("/docs", "/redoc", "/docs/oauth2-redirect"):
+def _policy(scope) -> str:
+    if scope["path"].startswith(VIEWER_PATHS):
+        return VIEWER_POLICY.format(app=app_origin(scope))
+    if scope["path"] in ("/docs", "/redoc", "/docs/oauth2-redirect"):
         return DOCS_POLICY
-    return APP_POLICY
+    return APP_POLICY.format(viewer=viewer_origin(scope))
 
 
 class SecurityHeaders:
     """Adds the headers every answer carries: a Content-Security-Policy for the page it may
-    be, no MIME sniffing, no referrer, framing by this origin only; API and viewer answers
-    (patient data) are never stored by a browser or a proxy."""
+    be, no MIME sniffing, no referrer, framing by the app's origin only (the viewer's frame
+    sits in the app's page); API and viewer answers (patient data) are never stored by a
+    browser or a proxy."""
 
     def __init__(self, app):
         self.app = app
@@ -79,9 +100,11 @@ class SecurityHeaders:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
         path = scope["path"]
-        extra = [(b"content-security-policy", _policy(path).encode()), (b"x-content-type-options", b"nosniff"),
-                 (b"referrer-policy", b"no-referrer"), (b"x-frame-options", b"SAMEORIGIN")]
-        if path.startswith(("/api/", "/viewer/")):
+        extra = [(b"content-security-policy", _policy(scope).encode()), (b"x-content-type-options", b"nosniff"),
+                 (b"referrer-policy", b"no-referrer")]
+        if not path.startswith(VIEWER_PATHS):  # the viewer is framed by the app: another origin
+            extra.append((b"x-frame-options", b"SAMEORIGIN"))
+        if path.startswith(("/api/", VIEWER_PATHS)):
             extra.append((b"cache-control", b"no-store"))
 
         async def with_headers(message):

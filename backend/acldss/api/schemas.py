@@ -121,7 +121,7 @@ class ModelOut(BaseModel):
 
 
 class ViewerLink(BaseModel):
-    url: str
+    url: str = Field(description="absolute: the viewer has an origin of its own (ACLDSS_VIEWER_ORIGIN)")
     expires_in_s: int
 
 

@@ -1,6 +1,7 @@
 """The 3D viewer through the API: viser has no login of its own, so each plan's viewer runs
 on 127.0.0.1 inside the API process and is reached only through here, with a short-lived
-token that opens that one plan (made by a logged-in user who may see the patient)."""
+token that opens that one plan (made by a logged-in user who may see the patient).  The
+relay answers on the viewer's own listener and origin (api/origins.py), never the app's."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from datetime import datetime, timedelta
 
 import httpx
 import websockets
-from fastapi import APIRouter, HTTPException, Response, WebSocket, WebSocketDisconnect, status
+from fastapi import APIRouter, HTTPException, Request, Response, WebSocket, WebSocketDisconnect, status
 from sqlalchemy import select
 
 from ...db.models import Job, JobKind, JobStatus, Token, TokenKind, as_utc, now
@@ -17,6 +18,7 @@ from ...db.session import new_session
 from ...planning.result import PlanResult
 from ...viewer.registry import ViewerRegistry
 from ..deps import CurrentUser, SessionDep, audit, owned_patient
+from ..origins import viewer_origin
 from ..results import stored_data
 from ..schemas import ViewerLink, errors
 from ..security import new_token, token_hash
@@ -28,8 +30,9 @@ VIEWERS = ViewerRegistry(limit=6)  # per API process: viser servers are a few te
 
 @router.post("/api/v1/patients/{patient_id}/plans/{job_id}/viewer", response_model=ViewerLink, status_code=201,
              responses=errors(404))
-async def open_viewer(patient_id: int, job_id: str, user: CurrentUser, session: SessionDep):
-    """A URL to the plan's 3D viewer, valid for 30 minutes and for this plan only."""
+async def open_viewer(patient_id: int, job_id: str, request: Request, user: CurrentUser, session: SessionDep):
+    """A URL to the plan's 3D viewer, on the viewer's own origin, valid for 30 minutes and
+    for this plan only."""
     owned_patient(session, user, patient_id)
     job = session.get(Job, job_id)
     if job is None or job.patient_id != patient_id or job.kind != JobKind.PLAN or job.status != JobStatus.SUCCEEDED:
@@ -38,7 +41,7 @@ async def open_viewer(patient_id: int, job_id: str, user: CurrentUser, session: 
     session.add(Token(user_id=user.id, token_hash=digest, kind=TokenKind.VIEWER, name=job_id,
                       expires_at=now() + timedelta(minutes=TOKEN_MINUTES)))
     audit(session, user, "read", "plan_viewer", job_id, patient_id)
-    return ViewerLink(url=f"/viewer/{token}/", expires_in_s=TOKEN_MINUTES * 60)
+    return ViewerLink(url=f"{viewer_origin(request.scope)}/viewer/{token}/", expires_in_s=TOKEN_MINUTES * 60)
 
 
 def _plan_for(token: str) -> tuple[str, datetime]:
@@ -65,10 +68,10 @@ def stop_viewers(job_ids) -> None:
 
 
 def _same_origin(websocket: WebSocket) -> bool:
-    """A browser's socket must come from this service's own pages (no other site may open a
+    """A browser's socket must come from the viewer's own page (no other site may open a
     viewer with a link it got hold of); a client without an Origin is not a browser."""
-    origin, host = websocket.headers.get("origin"), websocket.headers.get("host")
-    return origin is None or origin in (f"http://{host}", f"https://{host}")
+    origin = websocket.headers.get("origin")
+    return origin is None or origin == viewer_origin(websocket.scope)
 
 
 @router.get("/viewer/{token}/{path:path}", include_in_schema=False)
