@@ -40,7 +40,7 @@ def synthetic(base, seed):
 @pytest.mark.parametrize("seed", [2, 4, 6])
 def test_parameters_are_recovered_or_flagged(acl_deficient_knee, seed):
     truth, measured = synthetic(acl_deficient_knee, seed)
-    result = fit(FitProblem(acl_deficient_knee, acl_deficient_knee.bundles.names, 25.0, FORCES, measured),
+    result = fit(FitProblem.lachman(acl_deficient_knee, acl_deficient_knee.bundles.names, 25.0, FORCES, measured),
                  starts=4, seed=0)
     assert result.rms_mm <= 0.5
     flagged = set(result.unidentifiable())
@@ -58,7 +58,7 @@ def test_parameters_are_recovered_or_flagged(acl_deficient_knee, seed):
 
 def test_same_seed_same_result_and_bounds_kept(acl_deficient_knee):
     _, measured = synthetic(acl_deficient_knee, 3)
-    problem = FitProblem(acl_deficient_knee, acl_deficient_knee.bundles.names, 25.0, FORCES, measured,
+    problem = FitProblem.lachman(acl_deficient_knee, acl_deficient_knee.bundles.names, 25.0, FORCES, measured,
                          max_evaluations=120)
     first, second = fit(problem, starts=3, seed=5), fit(problem, starts=3, seed=5)
     assert [s.u.tolist() for s in first.starts] == [s.u.tolist() for s in second.starts]
@@ -118,7 +118,7 @@ def test_a_cancelled_fit_stops_and_says_so(acl_deficient_knee):
 
     started = time.perf_counter()
     with pytest.raises(CalibrationCancelled):
-        fit(FitProblem(acl_deficient_knee, acl_deficient_knee.bundles.names, 25.0, FORCES, measured), starts=8,
+        fit(FitProblem.lachman(acl_deficient_knee, acl_deficient_knee.bundles.names, 25.0, FORCES, measured), starts=8,
             cancel=cancel)
     assert time.perf_counter() - started < 5.0  # well before 8 starts could finish
 

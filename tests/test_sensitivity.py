@@ -1,37 +1,47 @@
-"""The Lachman curve's parameter sensitivities (implicit function theorem at each
-equilibrium) against central differences of the re-solved curve."""
+"""Each test's parameter sensitivities (implicit function theorem at each equilibrium)
+against central differences of the re-solved curve: translations under a force, and
+rotations under a moment (a couple)."""
 
 import numpy as np
+import pytest
 from acldss.calibration.sensitivity import curve_sensitivities
 from acldss.knee.model import with_bundle_parameters
-from acldss.protocols.lachman import anterior_translation_mm, lachman_poses
+from acldss.protocols.stress import TESTS, stress_poses
 
-BUNDLES = ("aMCL", "pPCL", "iMCL")
-FORCES = [0.0, 30.0, 67.0, 89.0, 134.0]
+CASES = {  # the test, its load levels, and bundles it loads
+    "lachman": ([0.0, 30.0, 67.0, 89.0, 134.0], ("aMCL", "pPCL", "iMCL")),
+    "posterior_drawer": ([0.0, 67.0, 134.0], ("pPCL", "pMCL")),
+    "valgus_stress": ([0.0, 5.0, 10.0], ("aMCL", "iMCL")),
+    "external_rotation": ([0.0, 2.5, 5.0], ("aMCL", "LCL")),
+}
 
 
-def test_sensitivities_are_the_curves_derivatives(acl_deficient_knee):
+@pytest.mark.parametrize("kind", CASES)
+def test_sensitivities_are_the_curves_derivatives(acl_deficient_knee, kind):
     """The differences re-solve every equilibrium to 1e-3 N, so their steps must be large
     enough that this tolerance stays below the change (0.1 % of a stiffness, 1e-4 of strain):
     they agree with the exact derivative within their own truncation, 1 %."""
-    knee = acl_deficient_knee
-    q0, poses = lachman_poses(knee, 25.0, FORCES)
-    exact = curve_sensitivities(knee, BUNDLES, FORCES, q0, poses)
-    index = [knee.bundles.names.index(b) for b in BUNDLES]
+    knee, test = acl_deficient_knee, TESTS[kind]
+    levels, bundles = CASES[kind]
+    q0, poses = stress_poses(knee, test, test.flexion_deg, levels)
+    exact = curve_sensitivities(knee, bundles, test, levels, q0, poses)
+    index = [knee.bundles.names.index(b) for b in bundles]
     k0, e0 = knee.bundles.stiffness[index], knee.reference_strain[index]
 
     def curve(k, e):
-        varied = with_bundle_parameters(knee, BUNDLES, k, e)
-        a, b = lachman_poses(varied, 25.0, FORCES, (q0, poses))
-        return np.array([anterior_translation_mm(varied, a, q) for q in b])
+        varied = with_bundle_parameters(knee, bundles, k, e)
+        a, b = stress_poses(varied, test, test.flexion_deg, levels, (q0, poses))
+        return np.array([test.read(varied, a, q) for q in b])
 
     numeric = np.empty_like(exact)
-    for j in range(len(BUNDLES)):
-        step = np.zeros(len(BUNDLES))
+    for j in range(len(bundles)):
+        step = np.zeros(len(bundles))
         step[j] = 1e-3 * k0[j]
         numeric[:, j] = (curve(k0 + step, e0) - curve(k0 - step, e0)) / (2 * step[j])
         step[j] = 1e-4
-        numeric[:, len(BUNDLES) + j] = (curve(k0, e0 + step) - curve(k0, e0 - step)) / (2e-4)
+        numeric[:, len(bundles) + j] = (curve(k0, e0 + step) - curve(k0, e0 - step)) / (2e-4)
     assert np.abs(exact[0]).max() == 0.0  # the unloaded level reads zero whatever the parameters
+    assert np.abs(numeric).max() > 0.0  # the bundles do restrain this test
     assert np.abs(exact - numeric).max() <= 0.01 * np.abs(numeric).max()
-    assert np.all(exact[1:] < 0.0)  # a stiffer or tighter restraint always lessens the laxity
+    if kind == "lachman":
+        assert np.all(exact[1:] < 0.0)  # a stiffer or tighter restraint always lessens the laxity

@@ -39,11 +39,15 @@ def smooth_difference(model, q, load):
     return full if np.linalg.norm(full - half) <= 1e-7 * np.linalg.norm(full) else None
 
 
+LOADS = {"none": lambda knee: None, "force": lambda knee: lachman_load(knee, 89.0),
+         "moment": lambda knee: ExternalLoad.couple([0.3, 1.0, 0.2], 6.0)}
+
+
 @pytest.mark.parametrize("flexion_deg", [0.0, 25.0, 60.0, 90.0])
-@pytest.mark.parametrize("loaded", [False, True])
+@pytest.mark.parametrize("loaded", list(LOADS))
 def test_jacobian_is_the_forces_derivative(knee, flexion_deg, loaded):
-    rng = np.random.default_rng(int(flexion_deg) + 7 * loaded)
-    load = lachman_load(knee, 89.0) if loaded else None
+    rng = np.random.default_rng(int(flexion_deg) + 7 * list(LOADS).index(loaded))
+    load = LOADS[loaded](knee)
     rest = equilibrium.unloaded_pose(knee, np.radians(flexion_deg))
     ws = StiffnessWorkspace(knee)
     checked = 0
@@ -69,6 +73,18 @@ def test_without_a_follower_load_the_stiffness_is_symmetric(knee):
     assert np.abs(jac - jac.T).max() <= 1e-9 * np.abs(jac).max()
     _, loaded = ws.evaluate(q, ExternalLoad(np.array([0.0, -0.03, 0.0]), np.array([1.0, 0.0, 0.0]), 134.0))
     assert 0.5 * 134.0 < np.abs(loaded - loaded.T).max() < 2.0 * 134.0
+
+
+def test_a_couple_is_a_pure_moment_about_its_axis(knee):
+    """At the reference pose (tibia frame = femur frame) the couple's generalised forces on
+    the translations vanish and on the rotations are its moment along each rotation axis:
+    with no flexion or adduction, those are -z, x and y."""
+    q = np.zeros(6)
+    axis = np.array([0.3, 1.0, 0.2]) / np.linalg.norm([0.3, 1.0, 0.2])
+    unloaded = evaluate(knee, q).tau[0]
+    loaded = evaluate(knee, q, load=ExternalLoad.couple(axis, 6.0)).tau[0]
+    assert np.allclose(loaded[:3] - unloaded[:3], 0.0, atol=1e-9)
+    assert np.allclose(loaded[3:] - unloaded[3:], 6.0 * np.array([-axis[2], axis[0], axis[1]]), atol=1e-9)
 
 
 def test_rotation_derivatives_match_the_rotation():

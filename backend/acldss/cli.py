@@ -94,20 +94,31 @@ def _progress_bar(fraction: float, message: str) -> None:
               file=sys.stderr, flush=True)
 
 
-def cmd_calibrate(args) -> int:
-    from .calibration import GenericTwin, calibrate
-    from .calibration.inputs import Patient, read_lachman, read_mri, read_patient
-    from .knee.schema import write_spec
+def _examination(args, generic):
+    """The examination to fit: the --exam file, or the one the older inputs make."""
+    from .calibration.inputs import Examination, Patient, read_exam, read_lachman, read_mri, read_patient
 
-    generic = load_spec(args.model or DEFAULT_MODEL)
+    if args.exam:
+        if args.lachman or args.contralateral or args.patient or args.mri:
+            raise ValueError("--exam: give the examination file alone (it holds the patient, MRI and tests)")
+        return read_exam(args.exam)
+    if not args.lachman:
+        raise ValueError("calibrate: give --exam EXAM.json, or --lachman (and optionally --contralateral)")
     reference = generic.reference_subject
     patient = read_patient(args.patient) if args.patient else Patient(
         height_m=reference.height_m, mass_kg=reference.mass_kg, side=generic.side)
-    injured = read_lachman(args.lachman, "injured")
     contralateral = read_lachman(args.contralateral, "contralateral") if args.contralateral else None
-    mri = read_mri(args.mri) if args.mri else None
-    result = calibrate(generic, patient, injured, contralateral, mri, starts=args.starts, seed=args.seed,
-                       progress=_progress_bar)
+    return Examination.of_lachman(patient, read_lachman(args.lachman, "injured"), contralateral,
+                                  read_mri(args.mri) if args.mri else None)
+
+
+def cmd_calibrate(args) -> int:
+    from .calibration import GenericTwin, calibrate_exam
+    from .knee.schema import write_spec
+
+    generic = load_spec(args.model or DEFAULT_MODEL)
+    result = calibrate_exam(generic, _examination(args, generic), starts=args.starts, seed=args.seed,
+                            progress=_progress_bar)
     if sys.stderr.isatty():
         print(file=sys.stderr)
     summary = result.summary()
@@ -121,11 +132,16 @@ def cmd_calibrate(args) -> int:
         extra = {"model_files": {k: str(v) for k, v in files.items()}} if files else {}
         print(json.dumps(summary.model_dump(mode="json") | extra, indent=1))
         return 0
-    print(f"fit RMS {summary.rms_mm:.3f} mm over {len(summary.points)} points; {summary.starts} starts, "
+    degrees = f", {summary.rms_deg:.2f} deg" if summary.rms_deg is not None else ""
+    print(f"fit RMS {summary.rms_mm:.3f} mm{degrees} over {len(summary.tests)} test(s); {summary.starts} starts, "
           f"{summary.near_optimal} near-optimal, {summary.evaluations} simulations, {summary.elapsed_s:.1f} s")
-    print(f"{'force N':>8s} {'measured mm':>12s} {'fitted mm':>10s}")
-    for p in summary.points:
-        print(f"{p.force_n:8.1f} {p.measured_mm:12.2f} {p.fitted_mm:10.2f}")
+    for t in summary.tests:
+        print(f"\n{t.kind} ({t.knee} knee, {t.flexion_deg:g} deg): RMS {t.rms:.2f} {t.unit} "
+              f"(noise assumed {t.noise:g} {t.unit})")
+        load = "moment N m" if t.unit == "deg" else "force N"
+        print(f"{load:>10s} {'measured':>9s} {'fitted':>8s}")
+        for p in t.points:
+            print(f"{p.load:10.1f} {p.measured:9.2f} {p.fitted:8.2f}")
     flagged = set(summary.unidentifiable)
     print(f"\n{'bundle':8s} {'k N':>8s} {'ref strain':>11s}   (* the test cannot identify it)")
     for name, v in summary.parameters.items():
@@ -135,9 +151,12 @@ def cmd_calibrate(args) -> int:
     check = summary.dynamic_check
     print(f"\ndynamic solver at the optimum: max difference {check.max_difference_mm:.3f} mm "
           f"({'agrees' if check.agrees else 'DISAGREES'})")
+    print(f"identifiable: {', '.join(summary.identifiable) or 'none'}")
     twin = summary.intact_twin
     print("intact twin: " + (twin.acl if isinstance(twin, GenericTwin) else
-                             f"ACL fitted to the contralateral test, RMS {twin.rms_mm:.3f} mm"))
+                             f"ACL {twin.acl}; " + ", ".join(f"{b}: k {v.stiffness_n:.0f} N, ref strain "
+                                                              f"{v.reference_strain:.3f}"
+                                                              for b, v in twin.parameters.items())))
     for label, path in files.items():
         print(f"wrote {label}: {path}")
     return 0
@@ -473,6 +492,29 @@ def cmd_simulate_lachman(args) -> int:
     return 0
 
 
+STRESS_KINDS = {"drawer": ("anterior_drawer", "posterior_drawer"), "varus-valgus": ("varus_stress", "valgus_stress"),
+                "rotation": ("internal_rotation", "external_rotation")}
+
+
+def cmd_simulate_stress(args) -> int:
+    """A drawer, varus-valgus or rotation test, in the direction asked."""
+    from .protocols.stress import simulate
+
+    first, second = STRESS_KINDS[args.protocol]
+    kind = first if args.direction in first else second
+    result = simulate(_model(args), kind, args.flexion, args.levels)
+    if args.json:
+        print(result.model_dump_json(indent=1))
+        return 0
+    print(f"{kind.replace('_', ' ')} at {result.flexion_deg:g} deg flexion, {result.elapsed_s * 1e3:.1f} ms")
+    names = list(result.points[0].ligaments)
+    print(f"{'load ' + result.load_unit:>9s} {result.reading:>24s} " + " ".join(f"{n:>7s}" for n in names))
+    for p in result.points:
+        print(f"{p.load:9.1f} {p.reading:24.2f} " + " ".join(f"{p.ligaments[n].force_n:7.1f}" for n in names))
+    print("(ligament columns: force in N)")
+    return 0
+
+
 def cmd_simulate_flexion(args) -> int:
     from .protocols.flexion import passive_flexion
 
@@ -521,8 +563,9 @@ def parser() -> argparse.ArgumentParser:
     create.add_argument("--role", choices=["admin", "clinician"], required=True)  # db.models.Role
     create.set_defaults(func=cmd_user_create)
 
-    cal = sub.add_parser("calibrate", help="fit the knee to a patient's Lachman test (eq. 3.7)")
-    cal.add_argument("--lachman", required=True, help="the injured knee's test: CSV or JSON")
+    cal = sub.add_parser("calibrate", help="fit the knee to a patient's examination (eq. 3.7 over every test)")
+    cal.add_argument("--exam", help="the examination: JSON with patient, mri and tests of both knees (README)")
+    cal.add_argument("--lachman", help="or only the injured knee's Lachman test: CSV or JSON")
     cal.add_argument("--contralateral", help="the healthy knee's test: CSV or JSON")
     cal.add_argument("--patient", help="JSON: height_m, mass_kg, side (sex, birth_year)")
     cal.add_argument("--mri", help="JSON: acl_length_mm, pcl_length_mm, mcl_length_mm, lcl_length_mm")
@@ -596,7 +639,17 @@ def parser() -> argparse.ArgumentParser:
     flex.add_argument("--stop", type=float, default=0.0, help="degrees (default 0)")
     flex.add_argument("--step", type=float, default=1.0, help="degrees (default 1)")
     flex.set_defaults(func=cmd_simulate_flexion)
-    for s in (lach, flex):
+    stress = []
+    for name, (flexion, directions, unit) in {"drawer": (90.0, ("anterior", "posterior"), "N"),
+                                              "varus-valgus": (30.0, ("varus", "valgus"), "N m"),
+                                              "rotation": (90.0, ("internal", "external"), "N m")}.items():
+        test = sim.add_parser(name, help=f"simulated {name} stress test ({' or '.join(directions)})")
+        test.add_argument("--direction", choices=directions, default=directions[0])
+        test.add_argument("--flexion", type=float, help=f"knee flexion in degrees (default {flexion:g})")
+        test.add_argument("--levels", type=_floats, help=f"load levels in {unit} (default: the device's usual)")
+        test.set_defaults(func=cmd_simulate_stress)
+        stress.append(test)
+    for s in (lach, flex, *stress):
         s.add_argument("--model", help="model file (default: the generic knee)")
         s.add_argument("--acl-deficient", action="store_true", help="remove both ACL bundles")
         s.add_argument("--json", action="store_true", help="print JSON instead of a table")

@@ -1,12 +1,15 @@
-"""Fitting bundle parameters to a Lachman curve (dissertation eq. 3.7), from several starts.
+"""Fitting bundle parameters to the examination (dissertation eq. 3.7, summed over every
+test of both knees), from several starts.
 
 Each parameter is searched in the unit interval: stiffness log-uniformly over 0.5-2 x its
 value in the personalised knee (Table 3.2, scaled), reference strain linearly over
 -0.40...0.15 (a box that holds every bundle of the generic knee, whose strains run from
 -0.25 to +0.06, with room on both sides).  scipy's bounded trust-region least squares
 ('trf') minimises eq. 3.7, the sum of squared differences between the simulated
-(quasi-static) and measured anterior translations, with the residuals' exact Jacobian (the
-curve's sensitivities at the equilibria each evaluation solves, ``sensitivity.py``), from
+(quasi-static) and measured readings of every test, each weighted by its device's assumed
+noise (``Measurement.weight``: residuals in units of a KT-1000's 0.3 mm, so a Lachman-only
+fit's objective is in mm^2 as before), with the residuals' exact Jacobian (each test's
+sensitivities at the equilibria each evaluation solves, ``sensitivity.py``), from
 the starting knee and from scrambled-Sobol points (spread over the box, so that the
 starts do not all fall into the prior's basin), each start in its own process.  A
 simulation that does not converge scores a penalty and the search moves away from it.
@@ -21,7 +24,9 @@ standard deviation of 0.25 of its range, weighed against an assumed measurement 
     J(u) = sum_i (delta_m,i - delta_e,i)^2 + (0.3 mm / 0.25)^2 sum_j (u_j - u_j,prior)^2
 
 Where the data are silent a parameter stays at its prior; where they speak, they win.
-eq. 3.7's value is reported on its own.
+eq. 3.7's value is reported on its own.  With tests of the other knee, the ACL's two
+bundles are fitted too, on that knee alone; every other bundle is one set of parameters
+shared by both knees (``FitProblem``).
 
 Identifiability: from the curvature of J at the optimum (the Laplace approximation of
 the posterior, with the curve's exact sensitivities), each parameter's
@@ -48,6 +53,7 @@ from ..knee.model import KneeModel, with_bundle_parameters
 from ..knee.schema import Posterior
 from ..parallel import Cancelled, process_context
 from ..protocols.lachman import anterior_translation_mm, lachman_poses
+from ..protocols.stress import TESTS, StressTest, stress_poses
 from .sensitivity import curve_sensitivities
 
 STRAIN_RANGE = (-0.40, 0.15)
@@ -76,28 +82,83 @@ class LaxityOutOfRange(ConvergenceError):
 
 
 @dataclass(frozen=True)
-class FitProblem:
-    """What one fit needs; picklable, so each start's process gets its own copy."""
+class Measurement:
+    """One test of the examination as the fit reads it: its readings at its load levels,
+    and the noise assumed of one reading (its unit: mm or deg)."""
 
-    model: KneeModel  # the knee whose bundles are fitted (for the injured knee: no ACL)
-    bundles: tuple[str, ...]
+    kind: str
+    knee: str  # "injured" or "contralateral"
     flexion_deg: float
-    forces_n: tuple[float, ...]
-    measured_mm: tuple[float, ...]
+    levels: tuple[float, ...]
+    measured: tuple[float, ...]
+    noise: float = NOISE_MM
+
+    @property
+    def test(self) -> StressTest:
+        return TESTS[self.kind]
+
+    @property
+    def weight(self) -> float:
+        """Residuals are compared in units of the reference noise (a KT-1000's 0.3 mm), so
+        the single-Lachman objective stays in mm^2: the residual times NOISE_MM / noise."""
+        return NOISE_MM / self.noise
+
+
+@dataclass(frozen=True)
+class FitProblem:
+    """What one fit needs; picklable, so each start's process gets its own copy.
+
+    Both knees are one patient's: ``model`` is the injured knee (no ACL), whose ``bundles``
+    are fitted and shared with the other knee; ``intact``, where a contralateral test is
+    given, is the same knee with its ACL, whose ``acl_bundles`` are fitted on it alone.
+    Search coordinates: every fitted bundle's stiffness (``bundles`` then ``acl_bundles``),
+    then their reference strains."""
+
+    model: KneeModel
+    bundles: tuple[str, ...]
+    tests: tuple[Measurement, ...]
+    intact: KneeModel | None = None
+    acl_bundles: tuple[str, ...] = ()
     max_evaluations: int = 400
     time_limit_s: float = 60.0
 
+    @classmethod
+    def lachman(cls, model: KneeModel, bundles, flexion_deg: float, forces_n, measured_mm, **limits) -> FitProblem:
+        """One injured-knee Lachman curve (eq. 3.7 as the dissertation states it)."""
+        test = Measurement("lachman", "injured", flexion_deg, tuple(forces_n), tuple(measured_mm))
+        return cls(model, tuple(bundles), (test,), **limits)
+
+    @property
+    def fitted_bundles(self) -> tuple[str, ...]:
+        return self.bundles + self.acl_bundles
+
     @property
     def n_parameters(self) -> int:
-        return 2 * len(self.bundles)
+        return 2 * len(self.fitted_bundles)
+
+    @property
+    def names(self) -> list[str]:
+        return [f"{b}.stiffness_n" for b in self.fitted_bundles] + [f"{b}.reference_strain" for b in self.fitted_bundles]
+
+    def columns(self, knee: str) -> np.ndarray:
+        """The search coordinates a test of ``knee`` depends on (the injured knee has no ACL)."""
+        n, total = len(self.bundles), len(self.fitted_bundles)
+        if knee == "contralateral":
+            return np.arange(2 * total)
+        return np.concatenate([np.arange(n), total + np.arange(n)])
 
     def centre(self) -> tuple[np.ndarray, np.ndarray]:
-        i = [self.model.bundles.names.index(n) for n in self.bundles]
-        return self.model.bundles.stiffness[i], self.model.reference_strain[i]
+        own = [self.model.bundles.names.index(n) for n in self.bundles]
+        k, strain = self.model.bundles.stiffness[own], self.model.reference_strain[own]
+        if self.acl_bundles:
+            acl = [self.intact.bundles.names.index(n) for n in self.acl_bundles]
+            k = np.concatenate([k, self.intact.bundles.stiffness[acl]])
+            strain = np.concatenate([strain, self.intact.reference_strain[acl]])
+        return k, strain
 
     def parameters(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Stiffness (N) and reference strain of unit-interval search coordinates."""
-        n = len(self.bundles)
+        n = len(self.fitted_bundles)
         k0, _ = self.centre()
         low, high = STIFFNESS_FACTORS
         k = k0 * low * (high / low) ** u[:n]
@@ -113,64 +174,88 @@ class FitProblem:
 
     def parameter_rates(self, u: np.ndarray) -> np.ndarray:
         """d(stiffness_n, reference_strain)/du: the search coordinates' chain-rule factors."""
-        n = len(self.bundles)
+        n = len(self.fitted_bundles)
         k, _ = self.parameters(u)
         low, high = STIFFNESS_FACTORS
         return np.concatenate([k * np.log(high / low), np.full(n, STRAIN_RANGE[1] - STRAIN_RANGE[0])])
 
+    def knees(self, u: np.ndarray) -> dict[str, KneeModel]:
+        """The injured knee and, where a contralateral test is given, the other knee."""
+        k, strain = self.parameters(u)
+        n = len(self.bundles)
+        knees = {"injured": with_bundle_parameters(self.model, self.bundles, k[:n], strain[:n])}
+        if self.intact is not None:
+            knees["contralateral"] = with_bundle_parameters(self.intact, self.fitted_bundles, k, strain)
+        return knees
+
     def knee(self, u: np.ndarray) -> KneeModel:
-        return with_bundle_parameters(self.model, self.bundles, *self.parameters(u))
+        return self.knees(u)["injured"]
 
     @property
     def prior(self) -> np.ndarray:
         return self.coordinates(*self.centre())
 
     def tolerances(self) -> np.ndarray:
-        n = len(self.bundles)
+        n = len(self.fitted_bundles)
         return np.concatenate([np.full(n, TOLERANCE_K), np.full(n, TOLERANCE_STRAIN)])
 
 
-class CurveSimulator:
-    """Simulated translations at the measured forces, each solve started from the last
-    knee's poses (consecutive parameter sets of a search lie close together)."""
+class ExamSimulator:
+    """Every test's simulated readings at its load levels, each test's solves started from
+    the last knee's poses (consecutive parameter sets of a search lie close together)."""
 
     def __init__(self, problem: FitProblem):
         self.problem = problem
-        self.guess = None
+        self.guesses: list = [None] * len(problem.tests)
         self.evaluations = 0
         self.failures = 0
-        self._last: tuple | None = None  # (u, knee) of the last curve that converged
+        self._last: tuple | None = None  # (u, knees) of the last evaluation where every test converged
 
-    def __call__(self, u: np.ndarray) -> np.ndarray | None:
+    def curves(self, u: np.ndarray) -> list[np.ndarray] | None:
+        """Each test's simulated readings, or None where any test's knee gives way."""
         p = self.problem
         self.evaluations += 1
-        knee = p.knee(u)
-        try:
-            q0, poses = lachman_poses(knee, p.flexion_deg, list(p.forces_n), self.guess)
-        except ConvergenceError:
-            self.failures += 1
-            self._last = None
-            return None
-        self.guess = (q0, poses)
-        self._last = (np.array(u, dtype=float), knee)
-        return np.array([anterior_translation_mm(knee, q0, q) for q in poses])
+        knees = p.knees(u)
+        curves = []
+        for i, m in enumerate(p.tests):
+            knee = knees[m.knee]
+            try:
+                q0, poses = stress_poses(knee, m.test, m.flexion_deg, list(m.levels), self.guesses[i])
+            except ConvergenceError:
+                self.failures += 1
+                self._last = None
+                return None
+            self.guesses[i] = (q0, poses)
+            curves.append(np.array([m.test.read(knee, q0, q) for q in poses]))
+        self._last = (np.array(u, dtype=float), knees)
+        return curves
 
     def residual(self, u: np.ndarray) -> np.ndarray:
-        curve = self(u)
-        measured = np.array(self.problem.measured_mm)
-        return np.full(len(measured), PENALTY_MM) if curve is None else curve - measured
+        """Weighted misfits of every reading, in reference millimetres (``Measurement.weight``)."""
+        curves = self.curves(u)
+        tests = self.problem.tests
+        if curves is None:
+            return np.full(sum(len(m.measured) for m in tests), PENALTY_MM)
+        return np.concatenate([(c - np.array(m.measured)) * m.weight for c, m in zip(curves, tests, strict=True)])
 
     def jacobian(self, u: np.ndarray) -> np.ndarray:
-        """d(curve)/du at ``u`` (levels x parameters), from the equilibria of the last call
-        (``sensitivity.curve_sensitivities``); zero where that call did not converge."""
+        """d(weighted residuals)/du (readings x parameters), from the equilibria of the last
+        call (``sensitivity.curve_sensitivities``); zero where that call did not converge."""
         p = self.problem
+        rows = sum(len(m.measured) for m in p.tests)
         if self._last is None or not np.array_equal(self._last[0], u):
-            self(u)
+            self.curves(u)
         if self._last is None:
-            return np.zeros((len(p.forces_n), p.n_parameters))
-        knee = self._last[1]
-        physical = curve_sensitivities(knee, p.bundles, p.forces_n, *self.guess)
-        return physical * p.parameter_rates(u)[None, :]
+            return np.zeros((rows, p.n_parameters))
+        knees, rates = self._last[1], p.parameter_rates(u)
+        blocks = []
+        for m, guess in zip(p.tests, self.guesses, strict=True):
+            columns = p.columns(m.knee)
+            bundles = p.bundles if m.knee == "injured" else p.fitted_bundles
+            block = np.zeros((len(m.measured), p.n_parameters))
+            block[:, columns] = curve_sensitivities(knees[m.knee], bundles, m.test, m.levels, *guess) * m.weight
+            blocks.append(block * rates[None, :])
+        return np.vstack(blocks)
 
 
 @dataclass
@@ -199,7 +284,7 @@ def run_start(problem: FitProblem, u0: np.ndarray) -> StartResult:
     """One bounded trust-region least-squares search from ``u0`` (in a worker process, or
     here), on the residuals (simulated - measured, and the prior's sqrt(weight) (u - prior))
     with their exact Jacobian: the curve's sensitivities at the equilibria just solved."""
-    simulator = CurveSimulator(problem)
+    simulator = ExamSimulator(problem)
     cancel, counter = _worker.get("cancel"), _worker.get("counter")
     best = {"f": np.inf, "u": np.array(u0, dtype=float)}
     prior, root = problem.prior, np.sqrt(PRIOR_WEIGHT)
@@ -248,23 +333,48 @@ class FitResult:
     starts: list[StartResult]
     elapsed_s: float
     best: StartResult = field(init=False)
-    fitted_mm: np.ndarray = field(init=False)
+    fitted: list[np.ndarray] = field(init=False)  # per test, its simulated readings at the optimum
 
     def __post_init__(self):
-        finished = [s for s in self.starts if np.isfinite(s.objective)]
+        """The best start whose knee holds every test simulated afresh (from each test's
+        unloaded pose, by load continuation): a search's warm-started solve can land on a
+        pose past a limit point that the test itself never reaches."""
+        finished = sorted((s for s in self.starts if np.isfinite(s.objective)), key=lambda s: s.objective)
         if not finished:
             raise LaxityOutOfRange("laxity outside the model's range (no start of the fit gave a knee that holds "
-                                   "this curve)")
-        self.best = min(finished, key=lambda s: s.objective)
-        curve = CurveSimulator(self.problem)(self.best.u)
-        if curve is None:
-            raise LaxityOutOfRange("laxity outside the model's range (the best fit's knee gives way: it has no "
-                                   "stable pose along this curve)")
-        self.fitted_mm = curve
+                                   "these tests)")
+        for start in finished:
+            curves = ExamSimulator(self.problem).curves(start.u)
+            if curves is not None:
+                self.best, self.fitted = start, curves
+                return
+        raise LaxityOutOfRange("laxity outside the model's range (the best fit's knee gives way: it has no "
+                               "stable pose along every test)")
+
+    def rms(self, tests, unit: str) -> float | None:
+        """The RMS misfit over the readings of those ``tests`` (indices) read in ``unit``."""
+        misfits = [self.fitted[i] - np.array(self.problem.tests[i].measured) for i in tests
+                   if self.problem.tests[i].test.unit == unit]
+        return float(np.sqrt(np.mean(np.concatenate(misfits) ** 2))) if misfits else None
 
     @property
-    def rms_mm(self) -> float:
-        return float(np.sqrt(np.mean((self.fitted_mm - np.array(self.problem.measured_mm)) ** 2)))
+    def rms_mm(self) -> float | None:
+        """Over every translation test's readings."""
+        return self.rms(range(len(self.fitted)), "mm")
+
+    @property
+    def rms_deg(self) -> float | None:
+        """Over every rotation test's readings."""
+        return self.rms(range(len(self.fitted)), "deg")
+
+    @property
+    def weighted_rms(self) -> float:
+        """Over every reading, in reference millimetres (``Measurement.weight``)."""
+        return float(np.sqrt(np.mean(self._weighted_misfits() ** 2)))
+
+    def _weighted_misfits(self) -> np.ndarray:
+        return np.concatenate([(c - np.array(m.measured)) * m.weight
+                               for c, m in zip(self.fitted, self.problem.tests, strict=True)])
 
     @property
     def near_optimal(self) -> list[StartResult]:
@@ -276,8 +386,9 @@ class FitResult:
 
     @property
     def eq_3_7_mm2(self) -> float:
-        """Eq. 3.7 at the optimum: the squared misfit alone, without the prior."""
-        return float(np.sum((self.fitted_mm - np.array(self.problem.measured_mm)) ** 2))
+        """Eq. 3.7 at the optimum (summed over the tests, each weighted by its noise): the
+        squared misfit alone, without the prior."""
+        return float(np.sum(self._weighted_misfits() ** 2))
 
     def spreads(self) -> np.ndarray:
         """Per search coordinate: the range covered by the near-optimal starts (0-1)."""
@@ -288,64 +399,95 @@ class FitResult:
         """Per search coordinate: the Laplace posterior's standard deviation (0-1 units)."""
         return np.sqrt(np.diag(self.covariance))
 
-    def posterior(self) -> Posterior:
-        """The Laplace posterior in the model file's terms: over (ln stiffness, reference
-        strain), whose search coordinates are linear in them."""
-        n = len(self.problem.bundles)
+    def posterior(self, knee: str = "injured") -> Posterior:
+        """The Laplace posterior of ``knee``'s fitted parameters in the model file's terms:
+        over (ln stiffness, reference strain), whose search coordinates are linear in them.
+        The injured knee's is the marginal of the joint one over its own bundles."""
+        p = self.problem
+        total = len(p.fitted_bundles)
         low, high = STIFFNESS_FACTORS
-        scale = np.concatenate([np.full(n, np.log(high / low)), np.full(n, STRAIN_RANGE[1] - STRAIN_RANGE[0])])
-        names = [f"{b}.stiffness_n" for b in self.problem.bundles] + [f"{b}.reference_strain" for b in self.problem.bundles]
-        return Posterior(method="Laplace at the optimum (eq. 3.7 with the prior; 0.3 mm measurement noise)",
-                         parameters=names, covariance=(scale[:, None] * self.covariance * scale[None, :]).tolist())
+        scale = np.concatenate([np.full(total, np.log(high / low)), np.full(total, STRAIN_RANGE[1] - STRAIN_RANGE[0])])
+        covariance = scale[:, None] * self.covariance * scale[None, :]
+        index = p.columns(knee)
+        return Posterior(method=POSTERIOR_METHOD, parameters=[p.names[i] for i in index],
+                         covariance=covariance[np.ix_(index, index)].tolist())
+
+    def posterior_summary(self) -> dict[str, dict[str, float]]:
+        """Per parameter its posterior mean (the optimum) and standard deviation, in its own
+        unit (a stiffness's from its log-normal spread, to first order)."""
+        p = self.problem
+        k, strain = p.parameters(self.best.u)
+        total = len(p.fitted_bundles)
+        sd = np.sqrt(np.diag(self.posterior("contralateral" if p.acl_bundles else "injured").covariance))
+        out = {}
+        for i, b in enumerate(p.fitted_bundles):
+            out[f"{b}.stiffness_n"] = {"mean": float(k[i]), "sd": float(k[i] * sd[i])}
+            out[f"{b}.reference_strain"] = {"mean": float(strain[i]), "sd": float(sd[total + i])}
+        return out
 
     @cached_property
     def covariance(self) -> np.ndarray:
         """The Laplace posterior's covariance over the search coordinates (0-1 units): the
-        inverse of the misfit's Gauss-Newton Hessian (the curve's exact sensitivities)
-        plus the prior's."""
+        inverse of the misfit's Gauss-Newton Hessian (the tests' exact sensitivities, each
+        reading weighted by its noise) plus the prior's."""
         p = self.problem
-        jacobian = CurveSimulator(p).jacobian(self.best.u)
+        jacobian = ExamSimulator(p).jacobian(self.best.u)
         hessian = jacobian.T @ jacobian / NOISE_MM ** 2 + np.eye(p.n_parameters) / PRIOR_SD ** 2
         return np.linalg.inv(hessian)
 
     def unidentifiable(self) -> list[str]:
-        p = self.problem
-        names = [f"{b}.stiffness_n" for b in p.bundles] + [f"{b}.reference_strain" for b in p.bundles]
-        tolerance = p.tolerances()
+        tolerance = self.problem.tolerances()
         flagged = (2.0 * self.standard_deviations() > tolerance) | (self.spreads() > tolerance)
-        return [name for name, bad in zip(names, flagged, strict=True) if bad]
+        return [name for name, bad in zip(self.problem.names, flagged, strict=True) if bad]
 
-    def parameters(self) -> dict[str, dict[str, float]]:
-        k, strain = self.problem.parameters(self.best.u)
+    def identifiable(self) -> list[str]:
+        flagged = set(self.unidentifiable())
+        return [name for name in self.problem.names if name not in flagged]
+
+    def parameters(self, bundles: tuple[str, ...] | None = None) -> dict[str, dict[str, float]]:
+        p = self.problem
+        k, strain = p.parameters(self.best.u)
         return {b: {"stiffness_n": float(k[i]), "reference_strain": float(strain[i])}
-                for i, b in enumerate(self.problem.bundles)}
+                for i, b in enumerate(p.fitted_bundles) if bundles is None or b in bundles}
+
+    def fitted_knees(self) -> dict[str, KneeModel]:
+        return self.problem.knees(self.best.u)
 
     def fitted_knee(self) -> KneeModel:
         return self.problem.knee(self.best.u)
 
     @property
     def on_bound(self) -> list[str]:
-        p = self.problem
-        names = [f"{b}.stiffness_n" for b in p.bundles] + [f"{b}.reference_strain" for b in p.bundles]
         u = self.best.u
-        return [name for name, x in zip(names, u, strict=True) if x < ON_BOUND_U or x > 1.0 - ON_BOUND_U]
+        return [name for name, x in zip(self.problem.names, u, strict=True) if x < ON_BOUND_U or x > 1.0 - ON_BOUND_U]
+
+    def primary(self) -> int:
+        """The index of the injured knee's first Lachman or anterior drawer."""
+        return next(i for i, m in enumerate(self.problem.tests)
+                    if m.knee == "injured" and m.test.load == "force" and m.test.sense > 0)
 
     def check_in_range(self) -> None:
-        """Raise LaxityOutOfRange unless the fit represents the measured curve: RMS within
-        MAX_RMS_MM and no parameter on its bound.  The message gives the model's reach at
-        134 N: the best fit's translation there, which is as lax (or, for a knee stiffer
-        than the model, as stiff) as the search could make the knee, so a surgeon reads how
-        far outside the patient lies."""
+        """Raise LaxityOutOfRange unless the fit represents the measured tests: their RMS
+        (in reference mm) within MAX_RMS_MM and no parameter on its bound.  The message gives
+        the model's reach at 134 N in the injured knee's Lachman or drawer: the best fit's
+        translation there, which is as lax (or, for a knee stiffer than the model, as stiff)
+        as the search could make the knee, so a surgeon reads how far outside the patient lies."""
         bound = self.on_bound
-        if self.rms_mm <= MAX_RMS_MM and not bound:
+        if self.weighted_rms <= MAX_RMS_MM and not bound:
             return
-        lax = float(np.mean(np.array(self.problem.measured_mm) - self.fitted_mm)) >= 0.0
-        reach = _translation_at(self.fitted_knee(), self.problem.flexion_deg, RANGE_FORCE_N)
+        i = self.primary()
+        test = self.problem.tests[i]
+        lax = float(np.mean(np.array(test.measured) - self.fitted[i])) >= 0.0
+        reach = _translation_at(self.fitted_knee(), test.flexion_deg, RANGE_FORCE_N)
         where = "at most" if lax else "at least"
         said = "cannot be simulated" if reach is None else f"{where} {reach:.1f} mm"
-        raise LaxityOutOfRange(f"laxity outside the model's range (fit RMS {self.rms_mm:.2f} mm; the knee reaches "
-                               f"{said} at {RANGE_FORCE_N:g} N)"
-                               + (f"; on the search bound: {', '.join(bound)}" if bound else ""))
+        rms = f"fit RMS {self.rms_mm:.2f} mm" + (f", {self.rms_deg:.2f} deg" if self.rms_deg is not None else "")
+        raise LaxityOutOfRange(f"laxity outside the model's range ({rms}; the knee reaches {said} at "
+                               f"{RANGE_FORCE_N:g} N)" + (f"; on the search bound: {', '.join(bound)}" if bound else ""))
+
+
+POSTERIOR_METHOD = ("Laplace at the optimum (eq. 3.7 summed over the tests with the prior; each reading weighted by "
+                    "its device's assumed noise)")
 
 
 def _translation_at(knee: KneeModel, flexion_deg: float, force_n: float) -> float | None:

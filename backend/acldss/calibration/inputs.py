@@ -170,3 +170,130 @@ def read_patient(path: str | Path) -> Patient:
 
 def read_mri(path: str | Path) -> MriLengths:
     return read_json_as(MriLengths, path)
+
+
+# --- The whole examination (both knees, every stress test) --------------------------
+
+MAX_MOMENT_NM = 50.0  # far above any instrumented device (varus-valgus 10-15 N m, rotation 5 N m)
+MAX_ROTATION_DEG = 45.0  # beyond any knee's varus-valgus or rotational laxity
+ROTATION_DEVICES = Literal["instrumented", "navigation", "other", "unspecified"]
+# The measurement noise the fit assumes per reading (one standard deviation), by device:
+# an arthrometer's repeatability is of the order of 0.3 mm with the instrument's own force
+# gauge (the value the single-Lachman fit has always used), a manual-force device's
+# (Rolimeter) about 0.5 mm; rotations measured by an instrumented device or navigation
+# about 1 deg.  These are assumptions of this service, not a published calibration.
+NOISE_MM = {"KT-1000": 0.3, "KT-2000": 0.3, "Rolimeter": 0.5, "other": 0.3, "unspecified": 0.3}
+NOISE_DEG = {"instrumented": 1.0, "navigation": 1.0, "other": 1.0, "unspecified": 1.0}
+
+
+class PosteriorPoint(FiniteInput):
+    force_n: Annotated[float, Field(ge=0.0, le=MAX_FORCE_N)]
+    posterior_translation_mm: Annotated[float, Field(ge=0.0, le=MAX_TRANSLATION_MM)]
+
+
+class MomentPoint(FiniteInput):
+    moment_nm: Annotated[float, Field(ge=0.0, le=MAX_MOMENT_NM)]
+    rotation_deg: Annotated[float, Field(ge=0.0, le=MAX_ROTATION_DEG,
+                                         description="in the test's own sense: valgus opening for a valgus test")]
+
+
+class _ExamTest(FiniteInput):
+    knee: Literal["injured", "contralateral"]
+    date: Date | None = None
+
+    @field_validator("points", check_fields=False)
+    @classmethod
+    def _loads_increase(cls, points):
+        loads = [p.moment_nm if isinstance(p, MomentPoint) else p.force_n for p in points]
+        for i, (a, b) in enumerate(zip(loads, loads[1:], strict=False), start=1):
+            if b <= a:
+                raise ValueError(f"loads must increase: point {i} has {b:g} after {a:g}")
+        return points
+
+    @property
+    def levels(self) -> tuple[float, ...]:
+        return tuple(p.moment_nm if isinstance(p, MomentPoint) else p.force_n for p in self.points)
+
+    @property
+    def readings(self) -> tuple[float, ...]:
+        return tuple(getattr(p, f) for p in self.points for f in ("anterior_translation_mm",
+                                                                  "posterior_translation_mm", "rotation_deg")
+                     if hasattr(p, f))
+
+    @property
+    def noise(self) -> float:
+        """The assumed noise of one reading, in its unit (mm or deg)."""
+        return (NOISE_DEG if isinstance(self.points[0], MomentPoint) else NOISE_MM)[self.device]
+
+
+def _exam_test(kind: str, flexion_deg: float, point, devices):
+    """The schema of one kind of test: its points' fields and its usual flexion."""
+    return type(f"{''.join(w.title() for w in kind.split('_'))}ExamTest", (_ExamTest,), {
+        "__annotations__": {"kind": Literal[kind], "device": devices,
+                            "flexion_deg": Annotated[float, Field(ge=0.0, le=120.0)],
+                            "points": list[point]},
+        "device": "unspecified", "flexion_deg": flexion_deg,
+        "points": Field(min_length=2, max_length=MAX_POINTS),
+        "__module__": __name__})
+
+
+FORCE_DEVICES = Literal["KT-1000", "KT-2000", "Rolimeter", "other", "unspecified"]
+LachmanExamTest = _exam_test("lachman", 25.0, LachmanPoint, FORCE_DEVICES)
+AnteriorDrawerTest = _exam_test("anterior_drawer", 90.0, LachmanPoint, FORCE_DEVICES)
+PosteriorDrawerTest = _exam_test("posterior_drawer", 90.0, PosteriorPoint, FORCE_DEVICES)
+VarusStressTest = _exam_test("varus_stress", 30.0, MomentPoint, ROTATION_DEVICES)
+ValgusStressTest = _exam_test("valgus_stress", 30.0, MomentPoint, ROTATION_DEVICES)
+InternalRotationTest = _exam_test("internal_rotation", 90.0, MomentPoint, ROTATION_DEVICES)
+ExternalRotationTest = _exam_test("external_rotation", 90.0, MomentPoint, ROTATION_DEVICES)
+ExamTest = Annotated[LachmanExamTest | AnteriorDrawerTest | PosteriorDrawerTest | VarusStressTest | ValgusStressTest
+                     | InternalRotationTest | ExternalRotationTest, Field(discriminator="kind")]
+ANTERIOR_KINDS = ("lachman", "anterior_drawer")
+
+
+class Examination(FiniteInput):
+    """Everything a clinician measured: the patient, MRI lengths and the stress tests of
+    both knees.  The injured knee's Lachman or anterior drawer is required: it is what a
+    reconstruction must restore, and what the calibration's dynamic check re-runs."""
+
+    patient: Patient
+    mri: MriLengths | None = None
+    tests: list[ExamTest] = Field(min_length=1, max_length=40)
+
+    @model_validator(mode="after")
+    def _an_injured_anterior_test(self):
+        if not any(t.knee == "injured" and t.kind in ANTERIOR_KINDS for t in self.tests):
+            raise ValueError("tests: give the injured knee's Lachman or anterior drawer (what the reconstruction "
+                             "must restore)")
+        return self
+
+    @classmethod
+    def of_lachman(cls, patient: Patient, injured: LachmanTest, contralateral: LachmanTest | None = None,
+                   mri: MriLengths | None = None) -> Examination:
+        """The examination made of one or two Lachman tests (the older inputs)."""
+        tests = [t.model_dump(exclude={"date"}) | {"kind": "lachman"} for t in (injured, contralateral) if t]
+        return cls(patient=patient, mri=mri, tests=tests)
+
+
+def _exam_problems(err: ValidationError) -> list[str]:
+    """Field paths without the union's tag (``tests.2.points.1.moment_nm``, not
+    ``tests.2.valgus_stress.points...``): the kind is the test's own field."""
+    problems = []
+    for e in err.errors():
+        loc = list(e["loc"])
+        if len(loc) > 2 and loc[0] == "tests" and isinstance(loc[1], int) and isinstance(loc[2], str) \
+                and loc[2] in EXAM_KINDS:
+            del loc[2]
+        problems.append(f"{'.'.join(str(p) for p in loc) or '(file)'}: {e['msg']}")
+    return problems
+
+
+EXAM_KINDS = ("lachman", "anterior_drawer", "posterior_drawer", "varus_stress", "valgus_stress", "internal_rotation",
+              "external_rotation")
+
+
+def read_exam(path: str | Path) -> Examination:
+    """An examination file (JSON); a ModelFileError names each bad field."""
+    try:
+        return Examination.model_validate(_read_json(Path(path)))
+    except ValidationError as err:
+        raise ModelFileError(str(path), _exam_problems(err)) from None

@@ -1,4 +1,4 @@
-"""How the simulated Lachman curve moves with the bundles' parameters, without re-solving.
+"""How a simulated test's curve moves with the bundles' parameters, without re-solving.
 
 At each equilibrium the free coordinates' forces vanish, tau_f(q, theta) = 0, so a change
 of a parameter theta moves the pose by dq = -K^-1 d(tau_f)/d(theta), K the exact stiffness
@@ -6,7 +6,7 @@ of a parameter theta moves the pose by dq = -K^-1 d(tau_f)/d(theta), K the exact
 length's gradient), and its tension t = k f(L / L0 - 1) is linear in the stiffness k and
 depends on the reference strain eps_r through L0 = l_r / (1 + eps_r); so each pose's
 sensitivity costs one stiffness evaluation and a 5 x 5 solve, where differencing the curve
-costs a whole Lachman simulation per parameter.
+costs a whole simulated test per parameter.
 """
 
 from __future__ import annotations
@@ -14,20 +14,21 @@ from __future__ import annotations
 import numpy as np
 
 from ..knee.equilibrium import FREE_BUT_FLEXION
+from ..knee.forces import ExternalLoad
 from ..knee.ligaments import EPS_L, spring_force, spring_stiffness
 from ..knee.model import KneeModel
 from ..knee.stiffness import StiffnessWorkspace
-from ..protocols.lachman import anterior_translation_mm, lachman_load
+from ..protocols.stress import StressTest
 
 POSE_STEP = 1e-6  # of a unit pose change: the read-out is kinematics alone, smooth at this scale
 
 
-def pose_sensitivity(knee: KneeModel, bundles: tuple[str, ...], q: np.ndarray, force_n: float,
+def pose_sensitivity(knee: KneeModel, bundles: tuple[str, ...], q: np.ndarray, load: ExternalLoad | None,
                      ws: StiffnessWorkspace) -> np.ndarray:
-    """d(q)/d(stiffness_n, reference_strain) (6, 2n) of the equilibrium ``q`` under a Lachman
-    load of ``force_n`` (flexion held: its row is zero)."""
+    """d(q)/d(stiffness_n, reference_strain) (6, 2n) of the equilibrium ``q`` under ``load``
+    (flexion held: its row is zero)."""
     index = np.array([knee.bundles.names.index(b) for b in bundles])
-    _, jac = ws.evaluate(q, lachman_load(knee, force_n) if force_n else None)
+    _, jac = ws.evaluate(q, load)
     k = knee.bundles.stiffness[index]
     l0 = knee.bundles.zero_load_length[index]
     length = ws.lengths[index]
@@ -43,21 +44,21 @@ def pose_sensitivity(knee: KneeModel, bundles: tuple[str, ...], q: np.ndarray, f
     return dq
 
 
-def curve_sensitivities(knee: KneeModel, bundles: tuple[str, ...], forces_n, q0: np.ndarray,
+def curve_sensitivities(knee: KneeModel, bundles: tuple[str, ...], test: StressTest, levels, q0: np.ndarray,
                         poses: list[np.ndarray]) -> np.ndarray:
-    """d(anterior translation, mm)/d(stiffness_n, reference_strain) of the named bundles
-    (columns: every stiffness, then every strain) at each load level (rows), from the
+    """d(reading)/d(stiffness_n, reference_strain) of the named bundles (columns: every
+    stiffness, then every strain) at each of ``test``'s load levels (rows), from the
     curve's unloaded pose ``q0`` and loaded ``poses``."""
     ws = StiffnessWorkspace(knee)
-    d0 = pose_sensitivity(knee, bundles, q0, 0.0, ws)
+    d0 = pose_sensitivity(knee, bundles, q0, None, ws)
     rows = []
-    for force, q in zip(forces_n, poses, strict=True):
-        dq = d0 if not force else pose_sensitivity(knee, bundles, q, float(force), ws)
+    for level, q in zip(levels, poses, strict=True):
+        dq = d0 if not level else pose_sensitivity(knee, bundles, q, test.load_at(knee, float(level)), ws)
         row = []
         for c in range(dq.shape[1]):  # the read-out's directional derivative along the pose change
             scale = POSE_STEP / max(np.abs(dq[:, c]).max(), np.abs(d0[:, c]).max(), 1e-300)
-            plus = anterior_translation_mm(knee, q0 + scale * d0[:, c], q + scale * dq[:, c])
-            minus = anterior_translation_mm(knee, q0 - scale * d0[:, c], q - scale * dq[:, c])
+            plus = test.read(knee, q0 + scale * d0[:, c], q + scale * dq[:, c])
+            minus = test.read(knee, q0 - scale * d0[:, c], q - scale * dq[:, c])
             row.append((plus - minus) / (2.0 * scale))
         rows.append(row)
     return np.array(rows)

@@ -150,8 +150,11 @@ def through_limit_point(model: KneeModel, q_from, load_at, start: float, stop: f
     from there.  This follows the equilibrium path where the force falls or stays flat
     while the tibia moves on (what a load-controlled step cannot cross)."""
     unit = load_at(1.0)
-    axis = tibia_pose(q_from).R[0] @ unit.direction
-    target = _load_point_along(q_from[None], unit.point, axis)[0]
+    if not unit.single_force:
+        raise ConvergenceError("a moment's path past a limit point is not followed in displacement control")
+    point = unit.point[0]
+    axis = tibia_pose(q_from).R[0] @ unit.direction[0]
+    target = _load_point_along(q_from[None], point, axis)[0]
     q, magnitude = np.array(q_from, dtype=float), float(start)
     for _ in range(int(MAX_DISPLACEMENT_M / DISPLACEMENT_STEP_M)):
         target += DISPLACEMENT_STEP_M
@@ -185,7 +188,7 @@ def solve_at_displacement(model: KneeModel, q0, magnitude0: float, unit: Externa
         magnitudes = np.full(n + 2, magnitude)
         magnitudes[n + 1] += 1.0  # the load's generalised force is linear in its magnitude
         tau = ws.evaluate(False, ExternalLoad(unit.point, unit.direction, magnitudes))[:, free]
-        along = _load_point_along(ws.q[: n + 1], unit.point, axis)
+        along = _load_point_along(ws.q[: n + 1], unit.point[0], axis)
         r = np.append(tau[0], DISPLACEMENT_STIFFNESS * (target - along[0]))
         m = float(np.sum((r * weight) ** 2))
         if merit is not None and m > merit:

@@ -27,11 +27,32 @@ from .paths import PathArrays, add_force_at, path_geometry, path_scratch, path_w
 
 @dataclass(frozen=True)
 class ExternalLoad:
-    """A force of ``magnitude_n`` on a tibial point, along a direction fixed in the tibia."""
+    """Forces fixed in the tibia, scaled by ``magnitude_n``: ``magnitude_n * direction[j]``
+    at the tibial ``point[j]``.  One force (a Lachman's pull) or several (a couple: a pure
+    moment); given one point and direction, they are stored as one row each."""
 
-    point: np.ndarray  # tibia frame, m
-    direction: np.ndarray  # tibia frame, unit
-    magnitude_n: float | np.ndarray
+    point: np.ndarray  # (P,3) tibia frame, m
+    direction: np.ndarray  # (P,3) tibia frame: unit for one force; a couple's rows carry its lever
+    magnitude_n: float | np.ndarray  # N, or N m for a couple
+
+    def __post_init__(self):
+        object.__setattr__(self, "point", np.ascontiguousarray(np.atleast_2d(self.point), dtype=float))
+        object.__setattr__(self, "direction", np.ascontiguousarray(np.atleast_2d(self.direction), dtype=float))
+
+    @classmethod
+    def couple(cls, axis, magnitude_nm: float | np.ndarray, lever_m: float = 0.05) -> ExternalLoad:
+        """A pure moment of ``magnitude_nm`` about ``axis`` (tibia frame, turning with the
+        tibia): two opposite forces ``lever_m`` either side of the tibia's origin, on a line
+        b across the axis, along c = axis x b, so that b x c = axis and no net force."""
+        axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+        across = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
+        b = across / np.linalg.norm(across)
+        c = np.cross(axis, b) / (2.0 * lever_m)
+        return cls(np.array([lever_m * b, -lever_m * b]), np.array([c, -c]), magnitude_nm)
+
+    @property
+    def single_force(self) -> bool:
+        return self.point.shape[0] == 1
 
 
 @dataclass(frozen=True)
@@ -154,7 +175,7 @@ class Workspace:
         return self.tau
 
 
-_NOWHERE = np.zeros(3)
+_NOWHERE = np.zeros((1, 3))
 
 
 def evaluate(model: KneeModel, q, v=None, load: ExternalLoad | None = None, gravity: bool = True) -> Evaluation:
@@ -230,9 +251,11 @@ def _forces(q, v, moving, gravity, every_face, load_point, load_direction, load_
         if gravity:
             _add_point_force(R, k.tibia_com, k.gravity, k.tibia_mass, force, moment)
         if load_magnitude[i] != 0.0:
-            for r in range(3):  # the load's direction turns with the tibia
-                applied[r] = R[r, 0] * load_direction[0] + R[r, 1] * load_direction[1] + R[r, 2] * load_direction[2]
-            _add_point_force(R, load_point, applied, load_magnitude[i], force, moment)
+            for j in range(load_point.shape[0]):
+                d = load_direction[j]
+                for r in range(3):  # the load's direction turns with the tibia
+                    applied[r] = R[r, 0] * d[0] + R[r, 1] * d[1] + R[r, 2] * d[2]
+                _add_point_force(R, load_point[j], applied, load_magnitude[i], force, moment)
         for r in range(3):
             tau[i, r] = force[r]
             tau[i, 3 + r] = axes[r, 0] * moment[0] + axes[r, 1] * moment[1] + axes[r, 2] * moment[2]

@@ -71,7 +71,7 @@ class StiffnessWorkspace:
         return self.tau, self.jac
 
 
-_NOWHERE = np.zeros(3)
+_NOWHERE = np.zeros((1, 3))
 
 
 @njit(cache=True)
@@ -120,17 +120,17 @@ def static_stiffness(q, gravity, load_point, load_direction, load_magnitude, x, 
         for r in range(3):
             F[r] = k.tibia_mass * k.gravity[r]
         _add_point_force(dR, d2R, k.tibia_com, F, J, tau, jac)
-    if load_magnitude != 0.0:  # a follower load: F = magnitude R d also turns with the tibia
-        for r in range(3):
-            F[r] = load_magnitude * (R[r, 0] * load_direction[0] + R[r, 1] * load_direction[1]
-                                     + R[r, 2] * load_direction[2])
-        _add_point_force(dR, d2R, load_point, F, J, tau, jac)
-        for j in range(3):
+    if load_magnitude != 0.0:  # follower forces: F = magnitude R d also turns with the tibia
+        for f in range(load_point.shape[0]):
+            d = load_direction[f]
             for r in range(3):
-                dF = load_magnitude * (dR[j, r, 0] * load_direction[0] + dR[j, r, 1] * load_direction[1]
-                                       + dR[j, r, 2] * load_direction[2])
-                for a in range(6):
-                    jac[a, 3 + j] += J[r, a] * dF
+                F[r] = load_magnitude * (R[r, 0] * d[0] + R[r, 1] * d[1] + R[r, 2] * d[2])
+            _add_point_force(dR, d2R, load_point[f], F, J, tau, jac)
+            for j in range(3):
+                for r in range(3):
+                    dF = load_magnitude * (dR[j, r, 0] * d[0] + dR[j, r, 1] * d[1] + dR[j, r, 2] * d[2])
+                    for a in range(6):
+                        jac[a, 3 + j] += J[r, a] * dF
 
 
 @njit(cache=True)

@@ -2,9 +2,11 @@
 from the calibrated knee's posterior (its model file's ``provenance.posterior``), and per
 candidate how often it ranks first, the spread of its rank and of its laxity.
 
-Each sample draws the injured knee's fitted bundle parameters, and, where the intact twin
-was fitted too (a contralateral test), the twin's ACL from its own posterior; a twin
-without a posterior (the personalised generic knee) is the same in every sample.  A
+Each sample draws the injured knee's fitted bundle parameters from its posterior.  Where
+the intact twin was fitted with it (a contralateral test: one joint fit of both knees),
+one draw from the twin's joint posterior gives both knees their shared bundles and the
+twin its ACL, so the two stay one patient's; a twin without a posterior (the
+personalised generic knee) is the same in every sample.  A
 candidate that cannot be simulated in a sample ranks last there and has no laxity.
 Percentiles are the 5th and 95th over the samples.
 """
@@ -24,19 +26,37 @@ INTERVAL_PERCENTILES = (5.0, 95.0)
 CLEARLY_BEST = 0.5  # below this top p_best, no candidate is clearly best
 
 
-def sample_knee(model: KneeModel, rng: np.random.Generator) -> KneeModel:
-    """A knee drawn from ``model``'s posterior (itself where it has none)."""
+def _posterior(model: KneeModel):
     provenance = model.spec.provenance
-    if provenance is None or provenance.posterior is None:
-        return model
-    posterior = provenance.posterior
+    return None if provenance is None else provenance.posterior
+
+
+def _draw(model: KneeModel, rng: np.random.Generator) -> dict[str, tuple[float, float]]:
+    """Per fitted bundle, a (stiffness, reference strain) drawn from ``model``'s posterior."""
+    posterior = _posterior(model)
     names = [p.split(".")[0] for p in posterior.parameters[: len(posterior.parameters) // 2]]
     index = [model.bundles.names.index(n) for n in names]
     mean = np.concatenate([np.log(model.bundles.stiffness[index]), model.reference_strain[index]])
     draw = rng.multivariate_normal(mean, np.asarray(posterior.covariance), method="cholesky")
     n = len(names)
     strain = np.clip(draw[n:], -MAX_REFERENCE_STRAIN, MAX_REFERENCE_STRAIN)
-    return with_bundle_parameters(model, names, np.exp(draw[:n]), strain)
+    return {name: (float(np.exp(draw[i])), float(strain[i])) for i, name in enumerate(names)}
+
+
+def _with(model: KneeModel, drawn: dict[str, tuple[float, float]]) -> KneeModel:
+    names = [n for n in drawn if n in model.bundles.names]
+    return with_bundle_parameters(model, names, np.array([drawn[n][0] for n in names]),
+                                  np.array([drawn[n][1] for n in names]))
+
+
+def sample_knees(injured: KneeModel, intact: KneeModel, rng: np.random.Generator) -> tuple[KneeModel, KneeModel]:
+    """The two knees drawn from the calibration's posterior (themselves where it has none)."""
+    own, twin = _posterior(injured), _posterior(intact)
+    if twin is not None and own is not None and set(own.parameters) <= set(twin.parameters):
+        drawn = _draw(intact, rng)  # the joint fit of both knees: one draw for both
+        return _with(injured, drawn), _with(intact, drawn)
+    return (injured if own is None else _with(injured, _draw(injured, rng)),
+            intact if twin is None else _with(intact, _draw(intact, rng)))
 
 
 def plan_under_uncertainty(injured: KneeModel, intact: KneeModel, options: PlanOptions | None = None,
@@ -55,7 +75,7 @@ def plan_under_uncertainty(injured: KneeModel, intact: KneeModel, options: PlanO
     for s in range(samples):
         if cancel is not None and cancel():
             raise Cancelled(f"cancelled with {samples - s} of {samples} samples unfinished")
-        drawn = plan(sample_knee(injured, rng), sample_knee(intact, rng), nominal.options, workers)
+        drawn = plan(*sample_knees(injured, intact, rng), nominal.options, workers)
         # ranked among the nominal plan's candidates, so that exactly one is first in each sample
         for rank, e in enumerate((e for e in drawn.candidates if e.id in column), start=1):
             ranks[s, column[e.id]] = rank

@@ -22,6 +22,7 @@ from ..knee.forces import ExternalLoad, evaluate
 from ..knee.kinematics import FLEXION, tibia_pose
 from ..knee.model import KneeModel, with_activation
 from ..knee.names import ACL
+from .poses import loaded_poses
 from .readout import KneeState, knee_states
 
 # The load levels every Lachman in the package reads: the KT-1000's 67, 89 (20 lb) and
@@ -108,31 +109,8 @@ def _result(model, flexion_deg, solver, q0, levels, started, **extra) -> Lachman
 
 def lachman_poses(model: KneeModel, flexion_deg: float, forces: list[float],
                   guess: tuple[np.ndarray, list[np.ndarray]] | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
-    """The unloaded pose and the pose at each load level.  ``guess``, the poses of a nearby
-    knee (a calibration's previous parameters), starts each solve near its answer; where
-    a guessed start fails, the level is reached by load continuation as without one."""
-    load_at = partial(lachman_load, model)
-    q0 = None
-    if guess is not None:
-        try:
-            q0 = equilibrium.solve(model, guess[0])
-        except ConvergenceError:
-            q0 = None
-    if q0 is None:
-        q0 = equilibrium.unloaded_pose(model, np.radians(flexion_deg))
-    poses, previous = [], 0.0
-    for k, force in enumerate(forces):
-        q = q0 if not force else None
-        if q is None and guess is not None:
-            try:
-                q = equilibrium.solve(model, guess[1][k], load_at(force))
-            except ConvergenceError:
-                q = None
-        if q is None:
-            q = equilibrium.follow_load(model, poses[-1] if poses else q0, load_at, previous, force)
-        poses.append(q)
-        previous = force
-    return q0, poses
+    """The unloaded pose and the pose at each load level (``poses.loaded_poses``)."""
+    return loaded_poses(model, flexion_deg, forces, partial(lachman_load, model), guess)
 
 
 def lachman_static(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N) -> LachmanResult:
