@@ -15,7 +15,7 @@ import time
 import numpy as np
 from acldss.calibration import calibrate, calibrate_exam
 from acldss.calibration.inputs import LachmanTest, Patient
-from acldss.calibration.synthetic import synthetic_examination
+from acldss.calibration.synthetic import perturbed_knee, synthetic_examination
 from acldss.knee.model import acl_deficient, load_model, with_bundle_parameters
 from acldss.protocols.lachman import lachman
 
@@ -69,16 +69,9 @@ def main():
     exams(knee, args)
 
 
-def perturbed(knee, seed=1):
-    rng = np.random.default_rng(seed)
-    n = knee.n_bundles
-    return with_bundle_parameters(knee, knee.bundles.names, knee.bundles.stiffness * np.exp(rng.normal(0, 0.15, n)),
-                                  knee.reference_strain + rng.normal(0, 0.01, n))
-
-
 def exams(knee, args):
     """Each examination of one synthetic patient: the joint fit's cost and what it identifies."""
-    truth = perturbed(knee)
+    truth = perturbed_knee(knee)
     print(f"\nwhole examination, joint fit of both knees ({args.starts} starts):")
     print(f"  {'examination':42s} {'tests':>5s} {'time s':>7s} {'evals':>6s} {'RMS mm':>7s} {'RMS deg':>8s} "
           f"{'identifiable':>12s}  which")

@@ -11,10 +11,12 @@ import pytest
 from acldss.calibration import calibrate_exam
 from acldss.calibration.inputs import Patient, read_exam
 from acldss.calibration.personalise import personalise
-from acldss.calibration.synthetic import synthetic_examination
-from acldss.knee.model import compile_model, with_bundle_parameters
+from acldss.calibration.synthetic import perturbed_knee, synthetic_examination
+from acldss.knee import equilibrium
+from acldss.knee.kinematics import tibia_pose
+from acldss.knee.model import compile_model
 from acldss.knee.schema import ModelFileError
-from acldss.protocols.stress import simulate
+from acldss.protocols.stress import TESTS, simulate, stress_poses
 
 AP_TESTS = ("lachman", "anterior_drawer")
 COLLATERAL_TESTS = ("varus_stress", "valgus_stress")
@@ -22,12 +24,7 @@ COLLATERAL_TESTS = ("varus_stress", "valgus_stress")
 
 @pytest.fixture(scope="module")
 def true_knee(knee):
-    """A knee the fit does not start from: every bundle's stiffness and reference strain
-    moved off the generic knee's."""
-    rng = np.random.default_rng(1)
-    n = knee.n_bundles
-    return with_bundle_parameters(knee, knee.bundles.names, knee.bundles.stiffness * np.exp(rng.normal(0, 0.15, n)),
-                                  knee.reference_strain + rng.normal(0, 0.01, n))
+    return perturbed_knee(knee)
 
 
 def truth(true, name: str) -> float:
@@ -150,3 +147,19 @@ def test_cli_calibrates_an_exam_file(knee, true_knee, tmp_path):
     assert data["rms_mm"] <= 0.5 and data["rms_deg"] is not None and data["intact_twin"]["fitted"]
     assert set(data["posterior"]["parameters"]) == set(data["identifiable"]) | set(data["unidentifiable"])
     assert (tmp_path / "cal-intact-twin.toml").exists()
+
+
+def test_a_couple_is_followed_in_displacement_control(knee):
+    """Turning the tibia by a prescribed arc about the couple's axis finds the equilibrium a
+    load-controlled solve finds under the moment it reports; the arc is the couple's lever
+    times the angle turned (``equilibrium.load_travel``)."""
+    test = TESTS["varus_stress"]
+    q0, (_, loaded) = stress_poses(knee, test, test.flexion_deg, [0.0, 5.0])
+    unit = test.load_at(knee, 1.0)
+    lines = unit.direction @ tibia_pose(loaded).R[0].T
+    start = equilibrium.load_travel(loaded[None], unit, lines)[0]
+    q, moment = equilibrium.solve_at_displacement(knee, loaded, 5.0, unit, lines, start + 1e-4)
+    assert 5.0 < moment < 6.0
+    assert np.abs(equilibrium.solve(knee, q, test.load_at(knee, moment)) - q).max() < 1e-6
+    turned = np.radians(test.read(knee, q0, q) - test.read(knee, q0, loaded))
+    assert turned * 0.05 == pytest.approx(1e-4, rel=0.05)  # ExternalLoad.couple's lever, 0.05 m

@@ -464,7 +464,7 @@ class FitResult:
     def primary(self) -> int:
         """The index of the injured knee's first Lachman or anterior drawer."""
         return next(i for i, m in enumerate(self.problem.tests)
-                    if m.knee == "injured" and m.test.load == "force" and m.test.sense > 0)
+                    if m.knee == "injured" and m.test.pulls_anterior)
 
     def check_in_range(self) -> None:
         """Raise LaxityOutOfRange unless the fit represents the measured tests: their RMS

@@ -9,11 +9,12 @@ import json
 import math
 from datetime import date as Date
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, Union
 
 from pydantic import ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ..knee.schema import ClosedModel, ModelFileError
+from ..protocols.stress import TESTS, StressTest
 
 CSV_COLUMNS = ("force_n", "anterior_translation_mm")
 
@@ -87,11 +88,14 @@ class LachmanTest(FiniteInput):
     @field_validator("points")
     @classmethod
     def _forces_increase(cls, points):
-        forces = [p.force_n for p in points]
-        for i, (a, b) in enumerate(zip(forces, forces[1:], strict=False), start=1):
-            if b <= a:
-                raise ValueError(f"forces must increase: point {i} has {b:g} N after {a:g} N")
+        _increasing([p.force_n for p in points], "forces", "N")
         return points
+
+
+def _increasing(loads: list[float], what: str, unit: str) -> None:
+    for i, (a, b) in enumerate(zip(loads, loads[1:], strict=False), start=1):
+        if b <= a:
+            raise ValueError(f"{what} must increase: point {i} has {b:g} {unit} after {a:g} {unit}")
 
 
 def _problems(err: ValidationError) -> list[str]:
@@ -176,14 +180,13 @@ def read_mri(path: str | Path) -> MriLengths:
 
 MAX_MOMENT_NM = 50.0  # far above any instrumented device (varus-valgus 10-15 N m, rotation 5 N m)
 MAX_ROTATION_DEG = 45.0  # beyond any knee's varus-valgus or rotational laxity
-ROTATION_DEVICES = Literal["instrumented", "navigation", "other", "unspecified"]
 # The measurement noise the fit assumes per reading (one standard deviation), by device:
 # an arthrometer's repeatability is of the order of 0.3 mm with the instrument's own force
 # gauge (the value the single-Lachman fit has always used), a manual-force device's
 # (Rolimeter) about 0.5 mm; rotations measured by an instrumented device or navigation
 # about 1 deg.  These are assumptions of this service, not a published calibration.
-NOISE_MM = {"KT-1000": 0.3, "KT-2000": 0.3, "Rolimeter": 0.5, "other": 0.3, "unspecified": 0.3}
-NOISE_DEG = {"instrumented": 1.0, "navigation": 1.0, "other": 1.0, "unspecified": 1.0}
+DEVICE_NOISE = {"mm": {"KT-1000": 0.3, "KT-2000": 0.3, "Rolimeter": 0.5, "other": 0.3, "unspecified": 0.3},
+                "deg": {"instrumented": 1.0, "navigation": 1.0, "other": 1.0, "unspecified": 1.0}}
 
 
 class PosteriorPoint(FiniteInput):
@@ -198,56 +201,55 @@ class MomentPoint(FiniteInput):
 
 
 class _ExamTest(FiniteInput):
+    """What every test of the examination has; each kind's schema adds its points
+    (``_exam_test``)."""
+
     knee: Literal["injured", "contralateral"]
     date: Date | None = None
+
+    @property
+    def protocol(self) -> StressTest:
+        return TESTS[self.kind]
 
     @field_validator("points", check_fields=False)
     @classmethod
     def _loads_increase(cls, points):
-        loads = [p.moment_nm if isinstance(p, MomentPoint) else p.force_n for p in points]
-        for i, (a, b) in enumerate(zip(loads, loads[1:], strict=False), start=1):
-            if b <= a:
-                raise ValueError(f"loads must increase: point {i} has {b:g} after {a:g}")
+        field = "moment_nm" if isinstance(points[0], MomentPoint) else "force_n"
+        _increasing([getattr(p, field) for p in points], "loads", "N m" if field == "moment_nm" else "N")
         return points
 
     @property
     def levels(self) -> tuple[float, ...]:
-        return tuple(p.moment_nm if isinstance(p, MomentPoint) else p.force_n for p in self.points)
+        return tuple(getattr(p, self.protocol.magnitude_field) for p in self.points)
 
     @property
     def readings(self) -> tuple[float, ...]:
-        return tuple(getattr(p, f) for p in self.points for f in ("anterior_translation_mm",
-                                                                  "posterior_translation_mm", "rotation_deg")
-                     if hasattr(p, f))
+        return tuple(getattr(p, self.protocol.reading) for p in self.points)
 
     @property
     def noise(self) -> float:
         """The assumed noise of one reading, in its unit (mm or deg)."""
-        return (NOISE_DEG if isinstance(self.points[0], MomentPoint) else NOISE_MM)[self.device]
+        return DEVICE_NOISE[self.protocol.unit][self.device]
 
 
-def _exam_test(kind: str, flexion_deg: float, point, devices):
-    """The schema of one kind of test: its points' fields and its usual flexion."""
-    return type(f"{''.join(w.title() for w in kind.split('_'))}ExamTest", (_ExamTest,), {
-        "__annotations__": {"kind": Literal[kind], "device": devices,
+POINTS = {"anterior_translation_mm": LachmanPoint, "posterior_translation_mm": PosteriorPoint,
+          "rotation_deg": MomentPoint}
+
+
+def _exam_test(test: StressTest):
+    """The schema of one kind of test (``protocols.stress.TESTS``): its points' fields, its
+    devices and its usual flexion."""
+    devices = Literal[tuple(DEVICE_NOISE[test.unit])]
+    return type(f"{''.join(w.title() for w in test.kind.split('_'))}ExamTest", (_ExamTest,), {
+        "__annotations__": {"kind": Literal[test.kind], "device": devices,
                             "flexion_deg": Annotated[float, Field(ge=0.0, le=120.0)],
-                            "points": list[point]},
-        "device": "unspecified", "flexion_deg": flexion_deg,
+                            "points": list[POINTS[test.reading]]},
+        "device": "unspecified", "flexion_deg": test.flexion_deg,
         "points": Field(min_length=2, max_length=MAX_POINTS),
         "__module__": __name__})
 
 
-FORCE_DEVICES = Literal["KT-1000", "KT-2000", "Rolimeter", "other", "unspecified"]
-LachmanExamTest = _exam_test("lachman", 25.0, LachmanPoint, FORCE_DEVICES)
-AnteriorDrawerTest = _exam_test("anterior_drawer", 90.0, LachmanPoint, FORCE_DEVICES)
-PosteriorDrawerTest = _exam_test("posterior_drawer", 90.0, PosteriorPoint, FORCE_DEVICES)
-VarusStressTest = _exam_test("varus_stress", 30.0, MomentPoint, ROTATION_DEVICES)
-ValgusStressTest = _exam_test("valgus_stress", 30.0, MomentPoint, ROTATION_DEVICES)
-InternalRotationTest = _exam_test("internal_rotation", 90.0, MomentPoint, ROTATION_DEVICES)
-ExternalRotationTest = _exam_test("external_rotation", 90.0, MomentPoint, ROTATION_DEVICES)
-ExamTest = Annotated[LachmanExamTest | AnteriorDrawerTest | PosteriorDrawerTest | VarusStressTest | ValgusStressTest
-                     | InternalRotationTest | ExternalRotationTest, Field(discriminator="kind")]
-ANTERIOR_KINDS = ("lachman", "anterior_drawer")
+ExamTest = Annotated[Union[tuple(_exam_test(t) for t in TESTS.values())], Field(discriminator="kind")]  # noqa: UP007
 
 
 class Examination(FiniteInput):
@@ -261,7 +263,7 @@ class Examination(FiniteInput):
 
     @model_validator(mode="after")
     def _an_injured_anterior_test(self):
-        if not any(t.knee == "injured" and t.kind in ANTERIOR_KINDS for t in self.tests):
+        if not any(t.knee == "injured" and t.protocol.pulls_anterior for t in self.tests):
             raise ValueError("tests: give the injured knee's Lachman or anterior drawer (what the reconstruction "
                              "must restore)")
         return self
@@ -280,15 +282,10 @@ def _exam_problems(err: ValidationError) -> list[str]:
     problems = []
     for e in err.errors():
         loc = list(e["loc"])
-        if len(loc) > 2 and loc[0] == "tests" and isinstance(loc[1], int) and isinstance(loc[2], str) \
-                and loc[2] in EXAM_KINDS:
+        if len(loc) > 2 and loc[0] == "tests" and isinstance(loc[1], int) and loc[2] in TESTS:
             del loc[2]
         problems.append(f"{'.'.join(str(p) for p in loc) or '(file)'}: {e['msg']}")
     return problems
-
-
-EXAM_KINDS = ("lachman", "anterior_drawer", "posterior_drawer", "varus_stress", "valgus_stress", "internal_rotation",
-              "external_rotation")
 
 
 def read_exam(path: str | Path) -> Examination:

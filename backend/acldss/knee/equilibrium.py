@@ -137,6 +137,7 @@ def follow_load(model: KneeModel, q_from, load_at, start: float, stop: float, mi
 
 
 DISPLACEMENT_STEP_M = 2e-4
+MIN_DISPLACEMENT_STEP_M = DISPLACEMENT_STEP_M / 64
 MAX_DISPLACEMENT_M = 0.04
 DISPLACEMENT_TOL_M = 1e-7
 DISPLACEMENT_STIFFNESS = 1e4  # N/m: weighs the displacement condition against the forces
@@ -144,37 +145,50 @@ DISPLACEMENT_STIFFNESS = 1e4  # N/m: weighs the displacement condition against t
 
 def through_limit_point(model: KneeModel, q_from, load_at, start: float, stop: float,
                         free=FREE_BUT_FLEXION) -> np.ndarray:
-    """Displacement-controlled continuation: move the load's point along the load's line
-    (as at ``q_from``) in small steps, each an equilibrium with the load's magnitude as the
-    unknown, until the magnitude reaches ``stop``; then the equilibrium under ``stop``
-    from there.  This follows the equilibrium path where the force falls or stays flat
-    while the tibia moves on (what a load-controlled step cannot cross)."""
+    """Displacement-controlled continuation: move the load along its own lines (as at
+    ``q_from``; ``load_travel``) in small steps, each an equilibrium with the load's
+    magnitude as the unknown, until the magnitude reaches ``stop``; then the equilibrium
+    under ``stop`` from there.  This follows the equilibrium path where the load falls or
+    stays flat while the tibia moves on (what a load-controlled step cannot cross): a
+    force's point travelling along its line, a couple's forces turning the tibia about its
+    axis."""
     unit = load_at(1.0)
-    if not unit.single_force:
-        raise ConvergenceError("a moment's path past a limit point is not followed in displacement control")
-    point = unit.point[0]
-    axis = tibia_pose(q_from).R[0] @ unit.direction[0]
-    target = _load_point_along(q_from[None], point, axis)[0]
+    lines = unit.direction @ tibia_pose(q_from).R[0].T  # each force's line in the femur frame, held fixed
+    target = load_travel(q_from[None], unit, lines)[0]
     q, magnitude = np.array(q_from, dtype=float), float(start)
-    for _ in range(int(MAX_DISPLACEMENT_M / DISPLACEMENT_STEP_M)):
-        target += DISPLACEMENT_STEP_M
-        q, magnitude = solve_at_displacement(model, q, magnitude, unit, axis, target, free)
+    travelled, step = 0.0, DISPLACEMENT_STEP_M
+    while travelled < MAX_DISPLACEMENT_M:
+        try:
+            q, magnitude = solve_at_displacement(model, q, magnitude, unit, lines, target + step, free)
+        except ConvergenceError:
+            step /= 2.0  # the path turns faster than the step: take it in smaller ones
+            if step < MIN_DISPLACEMENT_STEP_M:
+                raise
+            continue
+        target += step
+        travelled += step
         if magnitude >= stop:
             return solve(model, q, load_at(stop), free)
-    raise ConvergenceError(f"the knee gave way under {start:.3g} N and had not come to hold {stop:.3g} N "
-                           f"within {MAX_DISPLACEMENT_M * 1e3:.0f} mm of further travel")
+        step = min(2.0 * step, DISPLACEMENT_STEP_M)
+    raise ConvergenceError(f"the knee gave way under a load of {start:.3g} and had not come to hold {stop:.3g} "
+                           f"within {MAX_DISPLACEMENT_M * 1e3:.0f} mm of the load's further travel")
 
 
-def _load_point_along(q: np.ndarray, point: np.ndarray, axis: np.ndarray) -> np.ndarray:
+def load_travel(q: np.ndarray, unit: ExternalLoad, lines: np.ndarray) -> np.ndarray:
+    """How far the load's points have moved along ``lines`` (femur frame, one per force),
+    weighted by the forces (the displacement its magnitude does work on) and divided by
+    their total, so in metres: a single force's point along its line; for a couple, the
+    arc its points travel as the tibia turns about its axis."""
     pose = tibia_pose(q)
-    return (pose.p + np.einsum("bij,j->bi", pose.R, point)) @ axis
+    positions = pose.p[:, None, :] + np.einsum("bij,pj->bpi", pose.R, unit.point)
+    return np.einsum("bpi,pi->b", positions, lines) / np.linalg.norm(unit.direction, axis=1).sum()
 
 
-def solve_at_displacement(model: KneeModel, q0, magnitude0: float, unit: ExternalLoad, axis: np.ndarray,
+def solve_at_displacement(model: KneeModel, q0, magnitude0: float, unit: ExternalLoad, lines: np.ndarray,
                           target: float, free=FREE_BUT_FLEXION, max_iter: int = 60) -> tuple[np.ndarray, float]:
-    """Equilibrium of the ``free`` coordinates with the load's point at ``target`` along
-    ``axis`` (femur frame), the load's magnitude unknown: damped Newton on the forces and
-    the displacement condition together.  Returns the pose and the magnitude."""
+    """Equilibrium of the ``free`` coordinates with the load's travel along ``lines``
+    (``load_travel``) at ``target``, the load's magnitude unknown: damped Newton on the
+    forces and the displacement condition together.  Returns the pose and the magnitude."""
     free = list(free)
     n = len(free)
     is_translation = np.array(free + [0]) < 3
@@ -188,7 +202,7 @@ def solve_at_displacement(model: KneeModel, q0, magnitude0: float, unit: Externa
         magnitudes = np.full(n + 2, magnitude)
         magnitudes[n + 1] += 1.0  # the load's generalised force is linear in its magnitude
         tau = ws.evaluate(False, ExternalLoad(unit.point, unit.direction, magnitudes))[:, free]
-        along = _load_point_along(ws.q[: n + 1], unit.point[0], axis)
+        along = load_travel(ws.q[: n + 1], unit, lines)
         r = np.append(tau[0], DISPLACEMENT_STIFFNESS * (target - along[0]))
         m = float(np.sum((r * weight) ** 2))
         if merit is not None and m > merit:

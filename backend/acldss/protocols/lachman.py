@@ -22,7 +22,7 @@ from ..knee.forces import ExternalLoad, evaluate
 from ..knee.kinematics import FLEXION, tibia_pose
 from ..knee.model import KneeModel, with_activation
 from ..knee.names import ACL
-from .poses import loaded_poses
+from .poses import check_levels, loaded_poses
 from .readout import KneeState, knee_states
 
 # The load levels every Lachman in the package reads: the KT-1000's 67, 89 (20 lb) and
@@ -57,15 +57,6 @@ def anterior_translation_mm(model: KneeModel, q0: np.ndarray, q: np.ndarray) -> 
     x0 = pose0.to_femur(model.arthrometer_point[None])[0, 0]
     x = pose.to_femur(model.arthrometer_point[None])[0, 0]
     return float((x - x0) @ pose0.R[0, :, 0] * 1e3)
-
-
-def _check_forces(forces_n) -> list[float]:
-    forces = [float(f) for f in forces_n]
-    if not forces or any(not np.isfinite(f) or f < 0 for f in forces):
-        raise ValueError("forces_n: give non-negative, finite forces in N")
-    if any(b <= a for a, b in zip(forces, forces[1:], strict=False)):
-        raise ValueError("forces_n: forces must increase")
-    return forces
 
 
 class LachmanPoint(KneeState):
@@ -115,7 +106,7 @@ def lachman_poses(model: KneeModel, flexion_deg: float, forces: list[float],
 
 def lachman_static(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAULT_FORCES_N) -> LachmanResult:
     started = time.perf_counter()
-    forces = _check_forces(forces_n)
+    forces = check_levels(forces_n, "forces_n")
     q0, poses = lachman_poses(model, flexion_deg, forces)
     return _result(model, flexion_deg, "static", q0, list(zip(forces, poses, strict=True)), started)
 
@@ -128,7 +119,7 @@ def lachman_dynamic(model: KneeModel, flexion_deg: float = 25.0, forces_n=DEFAUL
     the force passes each level).  The knee starts from its pose at full extension turned to
     the test flexion, not from the static solution."""
     started = time.perf_counter()
-    forces = _check_forces(forces_n)
+    forces = check_levels(forces_n, "forces_n")
     flexion = np.radians(flexion_deg)
     sim = ForwardSimulation(model, {FLEXION: flexion})
     n = len(sim.free)

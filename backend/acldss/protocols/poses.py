@@ -40,3 +40,14 @@ def loaded_poses(model: KneeModel, flexion_deg: float, levels: list[float], load
         poses.append(q)
         previous = level
     return q0, poses
+
+
+def check_levels(levels, field: str) -> list[float]:
+    """A test's load levels as floats: finite, non-negative and increasing, else a
+    ValueError naming ``field``."""
+    values = [float(v) for v in levels]
+    if not values or any(not np.isfinite(v) or v < 0 for v in values):
+        raise ValueError(f"{field}: give non-negative, finite load levels")
+    if any(b <= a for a, b in zip(values, values[1:], strict=False)):
+        raise ValueError(f"{field}: load levels must increase")
+    return values

@@ -28,12 +28,12 @@ from pydantic import BaseModel
 
 from ..knee.forces import ExternalLoad
 from ..knee.model import KneeModel
-from .lachman import anterior_translation_mm
-from .poses import loaded_poses
+from .lachman import ANTERIOR, anterior_translation_mm
+from .poses import check_levels, loaded_poses
 from .readout import KneeState, knee_states
 
 ADDUCTION, INTERNAL_ROTATION = 4, 5
-AXES = {"anterior": (1.0, 0.0, 0.0), "long": (0.0, 1.0, 0.0)}
+AXES = {"anterior": ANTERIOR, "long": np.array([0.0, 1.0, 0.0])}  # tibia frame
 
 
 @dataclass(frozen=True)
@@ -51,11 +51,16 @@ class StressTest:
     unit: str
 
     @property
+    def pulls_anterior(self) -> bool:
+        """A Lachman or anterior drawer: what a reconstruction must restore."""
+        return self.load == "force" and self.sense > 0
+
+    @property
     def magnitude_field(self) -> str:
         return "force_n" if self.load == "force" else "moment_nm"
 
     def load_at(self, model: KneeModel, magnitude: float | np.ndarray) -> ExternalLoad:
-        direction = self.sense * np.array(AXES[self.axis])
+        direction = self.sense * AXES[self.axis]
         if self.load == "force":
             return ExternalLoad(model.load_point, direction, magnitude)
         mirror = -1.0 if model.spec.side == "left" else 1.0
@@ -93,15 +98,6 @@ def stress_poses(model: KneeModel, test: StressTest, flexion_deg: float, levels:
                  guess: tuple[np.ndarray, list[np.ndarray]] | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
     """The unloaded pose and the pose at each of the test's load levels."""
     return loaded_poses(model, flexion_deg, levels, partial(test.load_at, model), guess)
-
-
-def check_levels(levels, field: str) -> list[float]:
-    values = [float(v) for v in levels]
-    if not values or any(not np.isfinite(v) or v < 0 for v in values):
-        raise ValueError(f"{field}: give non-negative, finite load levels")
-    if any(b <= a for a, b in zip(values, values[1:], strict=False)):
-        raise ValueError(f"{field}: load levels must increase")
-    return values
 
 
 class StressPoint(KneeState):
