@@ -2,6 +2,7 @@
 Laplace posterior in its model file, and the plan over posterior samples gives each
 candidate a probability of being best that sums to one and is stable across seeds."""
 
+import html
 import math
 
 import numpy as np
@@ -13,20 +14,30 @@ from acldss.knee.schema import dumps_spec, loads_spec
 from acldss.planning.candidates import PlanOptions, Pretension
 from acldss.planning.uncertainty import plan_under_uncertainty
 from acldss.protocols.lachman import lachman
+from acldss.reports.content import report_content
+from acldss.reports.render import render
 
 OPTIONS = PlanOptions(bundles=["single"], tibial_offsets_mm=[[0.0, 0.0], [5.0, 0.0], [-5.0, 0.0]],
                       tensions=[Pretension(pretension_n=40)])
 SAMPLES = 12
 
 
+PATIENT = Patient(height_m=1.78, mass_kg=78.3, side="right")
+
+
 @pytest.fixture(scope="module")
-def calibrated(knee, acl_deficient_knee):
+def calibration(knee, acl_deficient_knee):
     curve = lachman(acl_deficient_knee, 25.0).points
     test = LachmanTest(knee="injured", device="KT-1000", flexion_deg=25.0,
                        points=[{"force_n": p.force_n, "anterior_translation_mm": p.anterior_translation_mm * 1.15}
                                for p in curve])
-    result = calibrate(knee.spec, Patient(height_m=1.78, mass_kg=78.3, side="right"), test, starts=2)
-    # through the model file, as `acldss plan --model` reads it
+    return test, calibrate(knee.spec, PATIENT, test, starts=2)
+
+
+@pytest.fixture(scope="module")
+def calibrated(calibration):
+    """The two knees through their model files, as `acldss plan --model` reads them."""
+    result = calibration[1]
     return compile_model(loads_spec(dumps_spec(result.injured))), compile_model(loads_spec(dumps_spec(result.intact_twin)))
 
 
@@ -59,3 +70,17 @@ def test_a_knee_without_uncertainty_gives_its_best_certainty(knee):
     best = result.candidates[0]
     assert best.p_best == 1.0 and best.rank_interval == [1, 1] and result.uncertainty.clearly_best
     assert all(e.p_best == 0.0 for e in result.candidates[1:])
+
+
+def test_the_report_shows_each_candidates_chance_of_being_best(calibration, calibrated):
+    test, result = calibration
+    planned = plan_under_uncertainty(*calibrated, OPTIONS, samples=4, workers=1)
+    content = report_content("KNEE-U", PATIENT, [test], None, result.summary(), planned, "2026-12-16")
+    page = render(content, "html").decode()
+    assert "<th>P(best)</th>" in page and html.escape(planned.uncertainty.summary) in page
+    for candidate in planned.candidates[:len(content.top)]:
+        filled = round(candidate.p_best * 10)
+        bar = "█" * filled + "░" * (10 - filled)  # the bar is the probability, not decoration
+        low, high = candidate.rank_interval
+        assert f"<td>{bar} {candidate.p_best * 100:3.0f} %</td><td>{low}–{high}</td>" in page
+    assert render(content, "pdf")[:4] == b"%PDF"

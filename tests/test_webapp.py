@@ -163,3 +163,31 @@ def test_patient_search_by_code(service, page):
     rows = page.query_selector_all("#patient-table tbody tr")
     assert len(rows) == 1 and "WEB" in rows[0].text_content()
     shot(page, "patients")
+
+
+def test_a_plan_under_uncertainty_shows_each_candidates_chance(service, page):
+    """Planned over knees drawn from the calibration's uncertainty, each candidate's row
+    carries its chance of being best as a bar as wide as that chance and its rank range,
+    and the sentence on how sure the ranking is stands above it."""
+    patients = api(page, "/api/v1/patients?code=WEB-001")["items"]
+    page.goto(f"{service.url}/#/patients/{patients[0]['id']}")
+    page.wait_for_selector("#plan-uncertainty")
+    page.fill("#plan-tensions", "40")
+    page.fill("#plan-uncertainty", "2")
+    page.click("#start-plan")
+    page.wait_for_selector("#uncertainty-summary", timeout=240_000)
+    plans = api(page, f"/api/v1/patients/{patients[0]['id']}/plans")["items"]
+    plan = api(page, plans[0]["result_url"])
+    assert plan["uncertainty"]["samples"] == 2
+    assert page.text_content("#uncertainty-summary") == plan["uncertainty"]["summary"]
+    shown = page.evaluate("""() => [...document.querySelectorAll('#ranking-table tbody tr')].map((r) => ({
+        id: r.dataset.id, width: r.querySelector('.p-best .bar > span').style.width,
+        range: r.querySelector('.rank-range').textContent.trim()}))""")
+    expected = {c["id"]: c for c in plan["candidates"]}
+    assert len(shown) == len(expected)
+    for row in shown:
+        candidate = expected[row["id"]]
+        assert float(row["width"].rstrip("%")) == pytest.approx(candidate["p_best"] * 100, abs=0.05)
+        assert row["range"] == "{}–{}".format(*candidate["rank_interval"])
+    assert sum(c["p_best"] for c in plan["candidates"]) == pytest.approx(1.0)
+    shot(page, "plan-uncertainty")

@@ -16,7 +16,8 @@ export function showPlan(result, id, p, jobId) {
   const why = h("p", { id: "candidate-why" });
   const viewerBox = h("div", { id: "viewer-box" });
   const kept = (c) => (c.kept_native || []).map((b) => `${b} (native)`).join(", ");
-  const columns = [["rank", "Rank", (c) => c.rank], ["id", "Candidate", (c) => c.id], ["error", "Strain error", (c) => c.ranking_error],
+  const sure = p.uncertainty ? [["p_best", "P(best)", (c) => -c.p_best], ["range", "Rank, 90 % of knees", (c) => c.rank_interval[1]]] : [];
+  const columns = [["rank", "Rank", (c) => c.rank], ["id", "Candidate", (c) => c.id], ...sure, ["error", "Strain error", (c) => c.ranking_error],
     ["lax", "134 N vs intact (mm)", (c) => c.lachman.difference_from_intact_mm], ["ikdc", "IKDC", (c) => c.lachman.ikdc_grade],
     ["gait", "Gait peak graft strain", (c) => c.activities.gait.peak_graft_strain], ["pareto", "Pareto", (c) => (c.pareto ? 0 : 1)], ["kept", "Native bundle kept", kept]];
   function drawTable() {
@@ -25,7 +26,8 @@ export function showPlan(result, id, p, jobId) {
       h("button", { type: "button", onclick: () => { ascending = key === sortKey ? !ascending : true; sortKey = key; drawTable(); } }, label))))),
       h("tbody", {}, rows.map((c) => h("tr", { class: c.id === selected.id ? "selected" : "", tabindex: 0, "data-id": c.id,
         onclick: () => choose(c), onkeydown: (e) => { if (e.key === "Enter") choose(c); } },
-        h("td", {}, c.rank), h("td", {}, c.id), h("td", {}, c.ranking_error.toFixed(2)), h("td", {}, c.lachman.difference_from_intact_mm.toFixed(1)),
+        h("td", {}, c.rank), h("td", {}, c.id), p.uncertainty ? [h("td", {}, probabilityBar(c.p_best)), h("td", {}, rankRange(c.rank_interval, p.candidates.length))] : [],
+        h("td", {}, c.ranking_error.toFixed(2)), h("td", {}, c.lachman.difference_from_intact_mm.toFixed(1)),
         h("td", {}, c.lachman.ikdc_grade), h("td", {}, `${(c.activities.gait.peak_graft_strain * 100).toFixed(1)} %`), h("td", {}, c.pareto ? "yes" : ""), h("td", {}, kept(c))))));
   }
   function drawHeat() {
@@ -60,7 +62,22 @@ export function showPlan(result, id, p, jobId) {
     const link = h("a", { href: URL.createObjectURL(await response.blob()), download: `acldss-report-${id}.pdf` });
     document.body.append(link); link.click(); link.remove();
   });
-  result.replaceChildren(h("h2", {}, "Ranking"), h("p", { class: "help" }, "Click a row to see it; click a heading to sort."), table, why,
+  const sureness = p.uncertainty ? h("p", { id: "uncertainty-summary", class: p.uncertainty.clearly_best ? "help" : "warning" }, p.uncertainty.summary) : "";
+  result.replaceChildren(h("h2", {}, "Ranking"), sureness, h("p", { class: "help" }, "Click a row to see it; click a heading to sort."), table, why,
     h("div", { class: "grid-2" }, strain, lachman), heat, h("div", { class: "row" }, h("div", {}, viewerButton(id, jobId, viewerBox)), h("div", {}, report)), viewerBox);
   choose(selected);
+}
+
+// the chance a candidate is best, as a bar and its per cent
+function probabilityBar(p) {
+  return h("span", { class: "p-best", title: `ranks first in ${(p * 100).toFixed(0)} % of the sampled knees` },
+    h("span", { class: "bar" }, h("span", { style: `width: ${(p * 100).toFixed(1)}%` })), ` ${(p * 100).toFixed(0)} %`);
+}
+
+// the 5th-95th percentile of a candidate's rank, as an error bar along 1..n
+function rankRange([low, high], n) {
+  const at = (r) => ((r - 1) / Math.max(n - 1, 1)) * 100;
+  return h("span", { class: "rank-range", title: `rank ${low} to ${high} in 90 % of the sampled knees` },
+    h("span", { class: "track" }, h("span", { style: `left: ${at(low).toFixed(1)}%; width: ${Math.max(at(high) - at(low), 1.5).toFixed(1)}%` })),
+    ` ${low}–${high}`);
 }

@@ -13,7 +13,7 @@ from pydantic import BaseModel
 from ..calibration import CalibrationSummary, FitSummary
 from ..calibration.inputs import LachmanTest, MriLengths, Patient
 from ..planning.candidates import Candidate
-from ..planning.result import ActivityStrains, LachmanAssessment, LachmanCurve, PlanResult, ReferenceLachman
+from ..planning.result import ActivityStrains, LachmanAssessment, LachmanCurve, PlanResult, ReferenceLachman, Uncertainty
 from ..planning.table import KIND_LABEL
 
 TOP = 5
@@ -36,6 +36,8 @@ class TopCandidate(BaseModel):
     ikdc_grade: str
     gait_peak_graft_strain: float
     why: str
+    p_best: float | None = None  # planned under the calibration's uncertainty only
+    rank_interval: list[int] | None = None
 
 
 class GridRow(BaseModel):
@@ -84,6 +86,7 @@ class ReportContent(BaseModel):
     kept_native: list[str]
     provenance: ReportProvenance
     limits: str
+    uncertainty: Uncertainty | None = None
 
 
 def report_content(code: str, patient: Patient, tests: list[LachmanTest], mri: MriLengths | None,
@@ -99,7 +102,8 @@ def report_content(code: str, patient: Patient, tests: list[LachmanTest], mri: M
         reference=reference.lachman, recommended=best.id,
         top=[TopCandidate(rank=c.rank, id=c.id, strain_error=c.ranking_error,
                           difference_from_intact_mm=c.lachman.difference_from_intact_mm, ikdc_grade=c.lachman.ikdc_grade,
-                          gait_peak_graft_strain=c.activities["gait"].peak_graft_strain, why=c.why)
+                          gait_peak_graft_strain=c.activities["gait"].peak_graft_strain, why=c.why,
+                          p_best=c.p_best, rank_interval=c.rank_interval)
              for c in plan.candidates[:TOP]],
         table_3_4=StrainErrorGrid(setting=f"{KIND_LABEL[best.kind]}, {best.graft}, {best.tension_value}",
                                   rows=[GridRow(tibial_offset_mm=c.tibial_offset_mm, errors=c.strain_error) for c in grid]),
@@ -114,4 +118,4 @@ def report_content(code: str, patient: Patient, tests: list[LachmanTest], mri: M
             acldss_version=version("acldss"), inputs_hash=digest(inputs),
             calibrated_model_hash=(plan.models or {}).get("injured"),
             plan_hash=digest([c.id for c in plan.candidates] + [plan.options.model_dump(mode="json")]), date=report_date),
-        limits=LIMITS)
+        limits=LIMITS, uncertainty=plan.uncertainty)

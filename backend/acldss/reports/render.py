@@ -73,16 +73,28 @@ def _tables(c: ReportContent) -> dict[str, tuple[str, list[str], list[list]]]:
                    f"{p.reference_strain:.3f}{' *' if f'{b}.reference_strain' in flagged else ''}"]
                   for b, p in c.calibration.parameters.items()]
     top = [[t.rank, t.id, f"{t.strain_error:.2f}", f"{t.difference_from_intact_mm:+.1f}", t.ikdc_grade,
-            f"{t.gait_peak_graft_strain * 100:.1f} %"] for t in c.top]
+            f"{t.gait_peak_graft_strain * 100:.1f} %"] + (_sureness(t) if c.uncertainty else []) for t in c.top]
     grid = [[f"[{r.tibial_offset_mm[0]:+.1f}, {r.tibial_offset_mm[1]:+.1f}]"] +
             ["—" if r.errors[k] is None else f"{r.errors[k]:.2f}" for k in COLUMNS] for r in c.table_3_4.rows]
     return {
         "parameters": ("Fitted parameters (* not identifiable from the test: read nothing into it)",
                        ["bundle", "stiffness (N/strain)", "reference strain"], parameters),
         "top": (f"Top candidates; recommended: {c.recommended}",
-                ["rank", "candidate", "strain error", "134 N vs intact (mm)", "IKDC", "gait peak graft strain"], top),
+                ["rank", "candidate", "strain error", "134 N vs intact (mm)", "IKDC", "gait peak graft strain"]
+                + (["P(best)", "rank, 90 % of knees"] if c.uncertainty else []), top),
         "grid": (f"Table 3.4 grid ({c.table_3_4.setting})", ["offset mm"] + COLUMNS, grid),
     }
+
+
+BAR_CELLS = 10
+
+
+def _sureness(t) -> list[str]:
+    """A candidate's chance of being best as a bar of block characters and its per cent,
+    and its rank's 5th-95th percentile."""
+    filled = round(t.p_best * BAR_CELLS)
+    return [f"{'█' * filled}{'░' * (BAR_CELLS - filled)} {t.p_best * 100:3.0f} %",
+            f"{t.rank_interval[0]}–{t.rank_interval[1]}"]
 
 
 def _calibration_plot(ax, c: ReportContent):
@@ -168,6 +180,8 @@ def _summary_lines(c: ReportContent) -> list[str]:
                      ", ".join(f"{q['force_n']:g} N → {q['anterior_translation_mm']:g} mm" for q in t["points"]))
     lines.append(f"Calibration: fit RMS {c.calibration.rms_mm:.2f} mm; {c.calibration.starts} starts.")
     lines.append(f"Recommended: {c.recommended}. Intact knee: {c.reference.att_134_mm:.1f} mm at 134 N.")
+    if c.uncertainty:
+        lines.append("Uncertainty: " + c.uncertainty.summary)
     lines += [f"#{t.rank} {t.id}: {t.why}" for t in c.top]
     pv = c.provenance
     lines.append(f"Provenance: acldss {pv.acldss_version}, inputs {pv.inputs_hash}, calibrated model "
