@@ -60,6 +60,11 @@ def test_every_route_writes_its_audit_row(service):
     walk.call(doctor, "PUT", p, at, json={**PATIENT, "mass_kg": 62.0})
     walk.call(doctor, "POST", p + "/lachman-tests", at + "/lachman-tests", expect=201, json=INJURED)
     walk.call(doctor, "GET", p + "/lachman-tests", at + "/lachman-tests")
+    valgus = {"kind": "valgus_stress", "knee": "injured", "points": [{"moment_nm": 0, "rotation_deg": 0},
+                                                                     {"moment_nm": 10, "rotation_deg": 9.0}]}
+    test_id = walk.call(doctor, "POST", p + "/exam-tests", at + "/exam-tests", expect=201, json=valgus).json()["id"]
+    walk.call(doctor, "GET", p + "/exam-tests", at + "/exam-tests")
+    walk.call(doctor, "DELETE", p + "/exam-tests/{test_id}", f"{at}/exam-tests/{test_id}", expect=204)
     walk.call(doctor, "PUT", p + "/mri", at + "/mri", json={"acl_length_mm": 33.0})
     walk.call(doctor, "GET", p + "/mri", at + "/mri")
     started = walk.call(doctor, "POST", p + "/calibrations", at + "/calibrations", expect=202, json={"starts": 2})

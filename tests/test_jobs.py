@@ -6,10 +6,11 @@ import time
 
 import httpx
 import pytest
-from acldss.db.migrate import upgrade
+from acldss.db.migrate import alembic_config, upgrade
 from acldss.db.models import Base, Job, Result
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
+from alembic.script import ScriptDirectory
 from service import INJURED, PATIENT, POSTGRES_URL, Service, environment, free_port, reset_postgres, reset_redis, wait_for
 from sqlalchemy import create_engine, func, select, text
 
@@ -110,6 +111,7 @@ def test_migrations_build_exactly_the_models(url, tmp_path):
     engine = create_engine(url)
     with engine.connect() as connection:
         differences = compare_metadata(MigrationContext.configure(connection), Base.metadata)
-        assert connection.scalar(text("SELECT version_num FROM alembic_version")) == "0004"
+        head = ScriptDirectory.from_config(alembic_config(url)).get_current_head()
+        assert connection.scalar(text("SELECT version_num FROM alembic_version")) == head
     engine.dispose()
     assert differences == []

@@ -6,10 +6,13 @@ import json
 import pytest
 from acldss.planning.candidates import PlanOptions, Pretension
 from acldss.protocols.lachman import lachman
+from acldss.protocols.stress import TESTS, default_levels, simulate
 from acldss.reports.batch import read_patients, report_one, run_batch
 from pypdf import PdfReader
 
 FORCES = [0, 30, 67, 89, 134]
+DRAWER_N = default_levels(TESTS["anterior_drawer"])
+VALGUS_NM = default_levels(TESTS["valgus_stress"])
 SMALL = PlanOptions(bundles=["single"], tibial_offsets_mm=[[0, 0], [-5, 0]], tensions=[Pretension(pretension_n=40)])
 COLUMNS = ["code", "birth_year", "sex", "height_m", "mass_kg", "injured_side", "knee", "device", "flexion_deg",
            "force_n", "anterior_translation_mm"]
@@ -75,13 +78,25 @@ def test_the_same_inputs_give_the_same_report_content(curve, tmp_path):
     assert (first / "P000.html").read_text() == (second / "P000.html").read_text()
 
 
-def test_a_folder_of_json_patients(curve, tmp_path):
+def test_a_folder_of_json_patients(curve, acl_deficient_knee, tmp_path):
     patient = {"code": "J-1", "birth_year": 1988, "sex": "male", "height_m": 1.8, "mass_kg": 82, "injured_side": "left",
                "mri": {"pcl_length_mm": 36}, "lachman_tests": [{"knee": "injured", "device": "Rolimeter", "flexion_deg": 25,
                "points": [{"force_n": f, "anterior_translation_mm": x} for f, x in zip(FORCES, curve, strict=True)]}]}
+    drawer = simulate(acl_deficient_knee, "anterior_drawer").readings()
+    valgus = simulate(acl_deficient_knee, "valgus_stress").readings()
+    body = acl_deficient_knee.spec.reference_subject  # the simulated knee's own size: the truth within reach
+    examined = {**patient, "code": "J-2", "height_m": body.height_m, "mass_kg": body.mass_kg, "mri": None,
+                "lachman_tests": [], "tests": [  # no Lachman: the drawer serves
+        {"kind": "anterior_drawer", "knee": "injured", "device": "KT-1000",
+         "points": [{"force_n": f, "anterior_translation_mm": x} for f, x in zip(DRAWER_N, drawer, strict=True)]},
+        {"kind": "valgus_stress", "knee": "injured", "device": "instrumented",
+         "points": [{"moment_nm": m, "rotation_deg": x} for m, x in zip(VALGUS_NM, valgus, strict=True)]}]}
     (tmp_path / "in").mkdir()
     (tmp_path / "in" / "j1.json").write_text(json.dumps(patient))
+    (tmp_path / "in" / "j2.json").write_text(json.dumps(examined))
     (tmp_path / "in" / "broken.json").write_text("{not json")
     rows = run_batch(tmp_path / "in", tmp_path / "out", starts=2, options=SMALL, report_date="2026-12-13")
     status = {r.code: r.status for r in rows}
-    assert status == {"broken": "error", "J-1": "ok"}
+    assert status == {"broken": "error", "J-1": "ok", "J-2": "ok"}, rows
+    page = (tmp_path / "out" / "J-2.html").read_text()
+    assert f"Valgus stress (injured knee, instrumented, 30.0°): 0 N m → 0 deg, 2.5 N m → {valgus[1]:g} deg" in page

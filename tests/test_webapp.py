@@ -81,14 +81,15 @@ def test_from_log_in_to_plan_result(service, page):
     page.fill("#patient-height_m", "1.75")
     page.fill("#mri-pcl_length_mm", "35")
     page.click("#patient-form button[type=submit]")
-    page.wait_for_selector("#lachman-form")
+    page.wait_for_selector("#exam-form")
     pid = int(page.evaluate("location.hash").split("/")[2])
 
-    for row, value in zip(page.query_selector_all("#lachman-rows tr"), TRANSLATIONS, strict=True):
-        row.query_selector(".translation").fill(value)
-    assert plot_data(page, "lachman-entry-plot")[0]["x"] == [float(v) for v in TRANSLATIONS]  # drawn as typed
-    page.click("#save-lachman")
-    page.wait_for_selector("#lachman-saved li")
+    assert page.input_value("#exam-kind") == "lachman"
+    for row, value in zip(page.query_selector_all("#exam-rows tr"), TRANSLATIONS, strict=True):
+        row.query_selector(".reading").fill(value)
+    assert plot_data(page, "exam-entry-plot")[0]["x"] == [float(v) for v in TRANSLATIONS]  # drawn as typed
+    page.click("#save-exam")
+    page.wait_for_selector("#exam-saved li")
     shot(page, "lachman")
 
     page.fill("#calibration-starts", "2")
@@ -101,6 +102,7 @@ def test_from_log_in_to_plan_result(service, page):
     assert fit[1]["x"] == pytest.approx([p["fitted_mm"] for p in result["points"]])
     flagged = page.query_selector_all("#parameter-table .flag")
     assert len(flagged) == len(result["unidentifiable"])
+    assert page.text_content("#test-fit-table tbody tr .rms") == f"{result['tests'][0]['rms']:.2f} mm"
     shot(page, "calibration")
 
     page.fill("#plan-tensions", "40")
@@ -191,3 +193,49 @@ def test_a_plan_under_uncertainty_shows_each_candidates_chance(service, page):
         assert row["range"] == "{}–{}".format(*candidate["rank_interval"])
     assert sum(c["p_best"] for c in plan["candidates"]) == pytest.approx(1.0)
     shot(page, "plan-uncertainty")
+
+
+def test_every_kind_of_test_is_entered_in_its_own_terms(service, page):
+    """The entry form's table of kinds is the API's: each kind's columns, devices and usual
+    flexion; a valgus test with a moment beyond any device is refused under its points, a
+    good one saved and listed in degrees, and removed again."""
+    spec = api(page, "/openapi.json")["components"]["schemas"]
+    kinds = page.evaluate("async () => (await import('/js/constants.js')).EXAM_KINDS")
+    schemas = {s["properties"]["kind"]["const"]: s for name, s in spec.items()
+               if name.endswith("ExamTest") and not name.startswith("Stored")}
+    assert set(kinds) == set(schemas)
+    for kind, table in kinds.items():
+        schema = schemas[kind]
+        point = spec[schema["properties"]["points"]["items"]["$ref"].split("/")[-1]]["properties"]
+        assert set(point) == {table["load"], table["reading"]}, kind
+        assert table["flexion"] == schema["properties"]["flexion_deg"]["default"], kind
+        assert table["devices"] == schema["properties"]["device"]["enum"], kind
+        assert table["minPoints"] == schema["properties"]["points"]["minItems"], kind
+
+    patients = api(page, "/api/v1/patients?code=WEB-001")["items"]
+    pid = patients[0]["id"]
+    page.goto(f"{service.url}/#/patients/{pid}")
+    page.wait_for_selector("#exam-form")
+    page.select_option("#exam-kind", "valgus_stress")
+    assert page.input_value("#exam-flexion_deg") == "30"
+    assert page.text_content("#exam-form thead th:first-child") == "Moment (N·m)"
+    assert page.eval_on_selector_all("#exam-device option", "o => o.map(x => x.value)") == kinds["valgus_stress"]["devices"]
+    page.select_option("#exam-knee", "contralateral")
+    loads = page.query_selector_all("#exam-rows .load")
+    loads[-1].fill("80")  # beyond any device
+    for row, value in zip(page.query_selector_all("#exam-rows tr"), ["0", "1.1", "2.0", "2.8", "3.5"], strict=True):
+        row.query_selector(".reading").fill(value)
+    page.click("#save-exam")
+    until(page, "document.getElementById('exam-points-error').textContent.length > 0")
+    assert "moment_nm" in page.text_content("#exam-points-error")
+    loads[-1].fill("10")
+    page.click("#save-exam")
+    page.wait_for_selector("#exam-saved li[data-kind=valgus_stress]")
+    listed = page.text_content("#exam-saved li[data-kind=valgus_stress]")
+    assert "Valgus stress, contralateral knee" in listed and "10 N·m → 3.5 °" in listed
+    stored = api(page, f"/api/v1/patients/{pid}/exam-tests?kind=valgus_stress")["items"]
+    assert [p["rotation_deg"] for p in stored[0]["points"]] == [0, 1.1, 2.0, 2.8, 3.5]
+    shot(page, "exam-valgus")
+    page.click("#exam-saved li[data-kind=valgus_stress] .remove-test")
+    until(page, "document.querySelectorAll('#exam-saved li[data-kind=valgus_stress]').length === 0")
+    assert api(page, f"/api/v1/patients/{pid}/exam-tests?kind=valgus_stress")["total"] == 0

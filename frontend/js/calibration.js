@@ -1,13 +1,15 @@
-// The calibration section of the patient page: starts a fit of the knee model to the Lachman
-// tests, follows the job, and shows the fit and the parameters (the latest fit on opening).
+// The calibration section of the patient page: starts a fit of the knee model to the
+// examination's tests, follows the job, and shows the fit of each test and the parameters
+// with their posterior spread (the latest fit on opening).
 
 import { call } from "./api.js";
 import { field, h, num } from "./dom.js";
+import { EXAM_KINDS } from "./constants.js";
 import { jobPanel } from "./jobs.js";
 
 export function calibrationSection(id) {
   const section = h("section", { id: "calibration" }, h("h2", {}, "Calibration"),
-    h("p", { class: "help" }, "Fits the knee model's ligaments to the injured knee's Lachman test (dissertation eq. 3.7); the healthy knee's test, if given, fits the intact twin's ACL."));
+    h("p", { class: "help" }, "Fits the knee model's ligaments to every saved test of both knees at once (dissertation eq. 3.7, each reading weighted by its device's noise); the healthy knee's tests, if given, fit the intact twin's ACL."));
   const starts = num({ value: 8, step: 1, min: 1, max: 64 });
   const { panel, follow } = jobPanel("calibration");
   const result = h("div", { id: "calibration-result" });
@@ -23,12 +25,23 @@ export function calibrationSection(id) {
     const plot = h("div", { class: "plot", id: "fit-plot" });
     const flagged = new Set(c.unidentifiable);
     const flag = (key) => (flagged.has(key) ? h("span", { class: "flag", title: "the test cannot identify it" }, " *") : "");
+    const sd = (key, digits) => {
+      const p = c.posterior?.parameters?.[key];
+      return p ? h("span", { class: "sd" }, ` ± ${p.sd.toFixed(digits)}`) : "";
+    };
+    const bundles = { ...c.parameters, ...(c.intact_twin?.parameters || {}) };
     const table = h("table", { id: "parameter-table" }, h("thead", {}, h("tr", {}, ["Bundle", "Stiffness (N per unit strain)", "Reference strain"].map((t) => h("th", {}, t)))),
-      h("tbody", {}, Object.entries(c.parameters).map(([name, p]) => h("tr", {}, h("td", {}, name),
-        h("td", {}, p.stiffness_n.toFixed(0), flag(`${name}.stiffness_n`)),
-        h("td", {}, p.reference_strain.toFixed(3), flag(`${name}.reference_strain`))))));
-    result.replaceChildren(h("p", { id: "calibration-rms" }, `Fit RMS ${c.rms_mm.toFixed(2)} mm over ${c.points.length} points; ${c.starts} starts, ${c.near_optimal} near-optimal.`),
-      plot, table, h("p", { class: "help" }, "* not identifiable from this test: read nothing into these values."));
+      h("tbody", {}, Object.entries(bundles).map(([name, p]) => h("tr", {}, h("td", {}, name),
+        h("td", {}, p.stiffness_n.toFixed(0), sd(`${name}.stiffness_n`, 0), flag(`${name}.stiffness_n`)),
+        h("td", {}, p.reference_strain.toFixed(3), sd(`${name}.reference_strain`, 3), flag(`${name}.reference_strain`))))));
+    const unit = (u) => (u === "deg" ? "°" : " mm");
+    const tests = h("table", { id: "test-fit-table" }, h("thead", {}, h("tr", {}, ["Test", "Knee", "Flexion", "Fit RMS", "Assumed noise"].map((t) => h("th", {}, t)))),
+      h("tbody", {}, (c.tests || []).map((t) => h("tr", { "data-kind": t.kind, "data-knee": t.knee }, h("td", {}, EXAM_KINDS[t.kind]?.label || t.kind), h("td", {}, t.knee),
+        h("td", {}, `${t.flexion_deg}°`), h("td", { class: "rms" }, `${t.rms.toFixed(2)}${unit(t.unit)}`), h("td", {}, `${t.noise}${unit(t.unit)}`)))));
+    const rotation = c.rms_deg === null || c.rms_deg === undefined ? "" : `, ${c.rms_deg.toFixed(2)}° over the rotation tests`;
+    const total = c.identifiable.length + c.unidentifiable.length;
+    result.replaceChildren(h("p", { id: "calibration-rms" }, `Fit RMS ${c.rms_mm.toFixed(2)} mm over the translation tests${rotation}; ${c.starts} starts, ${c.near_optimal} near-optimal; ${c.identifiable.length} of ${total} parameters identifiable.`),
+      plot, tests, table, h("p", { class: "help" }, "± one posterior standard deviation. * not identifiable from these tests: read nothing into these values; add the tests that load them (the healthy knee's, varus-valgus)."));
     Plotly.newPlot(plot, [
       { x: c.points.map((p) => p.measured_mm), y: c.points.map((p) => p.force_n), mode: "markers", name: "measured" },
       { x: c.points.map((p) => p.fitted_mm), y: c.points.map((p) => p.force_n), mode: "lines+markers", name: "fitted" }],

@@ -1,10 +1,10 @@
-// One patient's page (#/patients/{id}): the patient's summary, then the Lachman, calibration
+// One patient's page (#/patients/{id}): the patient's summary, then the examination, calibration
 // and plan sections, each of which loads its own data.
 
 import { call } from "./api.js";
 import { calibrationSection } from "./calibration.js";
 import { h } from "./dom.js";
-import { lachmanSection } from "./lachman.js";
+import { examSection } from "./exam.js";
 import { planSection } from "./plan.js";
 
 export async function patientView(view, id) {
@@ -13,5 +13,5 @@ export async function patientView(view, id) {
   view.append(h("section", {}, h("h1", {}, `Patient ${patient.code}`),
     h("p", {}, `${patient.sex}, born ${patient.birth_year}, ${patient.height_m} m, ${patient.mass_kg} kg, injured side ${patient.injured_side} · `,
       h("a", { href: `#/patients/${id}/edit` }, "edit"))));
-  view.append(lachmanSection(id), calibrationSection(id), planSection(id));
+  view.append(examSection(id), calibrationSection(id), planSection(id));
 }

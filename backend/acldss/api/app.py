@@ -12,6 +12,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy import text
 from sqlalchemy.exc import DBAPIError, OperationalError
 
+from ..calibration.inputs import without_kind_tag
 from ..config import settings
 from ..db.accounts import HashingBusy
 from ..db.session import engine
@@ -61,7 +62,8 @@ def create_app() -> FastAPI:
 
     @app.exception_handler(RequestValidationError)
     async def invalid_input(request: Request, exc: RequestValidationError):
-        return JSONResponse({"detail": json_safe(jsonable_encoder(exc.errors()))},
+        errors = [{**e, "loc": without_kind_tag(e["loc"])} for e in exc.errors()]
+        return JSONResponse({"detail": json_safe(jsonable_encoder(errors))},
                             status_code=status.HTTP_422_UNPROCESSABLE_ENTITY)
 
     @app.get("/healthz", tags=["health"], response_model=Health)

@@ -1,14 +1,22 @@
-"""Request and response shapes.  Patient data, Lachman tests, MRI lengths and plan options
+"""Request and response shapes.  Patient data, examination tests, MRI lengths and plan options
 are the engine's own schemas (``calibration.inputs``, ``planning.candidates``)."""
 
 from __future__ import annotations
 
 from datetime import UTC, datetime
-from typing import Annotated, Generic, Literal, TypeVar
+from typing import Annotated, Generic, Literal, TypeVar, Union
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, computed_field, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    computed_field,
+    create_model,
+    model_validator,
+)
 
-from ..calibration.inputs import LachmanTest, MriLengths, PatientIn
+from ..calibration.inputs import EXAM_TEST_SCHEMAS, ExamTest, LachmanTest, MriLengths, PatientIn
 from ..db.accounts import MIN_PASSWORD_LENGTH, password_problem
 from ..db.models import JobKind, JobStatus, Role, as_utc
 from ..planning.candidates import PlanOptions
@@ -72,6 +80,15 @@ class PatientOut(BaseModel):
 
 class LachmanTestOut(LachmanTest):
     id: int
+
+
+def _stored(schema):
+    return create_model(f"Stored{schema.__name__}", __base__=schema, id=(int, ...))
+
+
+# a stored test: its kind's fields and its id
+ExamTestOut = Annotated[Union[tuple(_stored(s) for s in EXAM_TEST_SCHEMAS.values())],  # noqa: UP007
+                        Field(discriminator="kind")]
 
 
 class Page(BaseModel, Generic[T]):
@@ -242,17 +259,20 @@ class ApiKeyCreated(TokenOut):
 
 class PatientRecord(PatientIn):
     """One patient of a batch, as in a batch folder's JSON file: the patient's fields (the
-    same schema as ``POST /patients``), ``mri`` and ``lachman_tests``."""
+    same schema as ``POST /patients``), ``mri``, ``lachman_tests`` and any other ``tests``
+    of the examination (the exam file's)."""
 
     mri: MriLengths | None = None
-    lachman_tests: Annotated[list[LachmanTest], Field(min_length=1, max_length=10)]
+    lachman_tests: Annotated[list[LachmanTest], Field(max_length=10)] = []
+    tests: Annotated[list[ExamTest], Field(max_length=40)] = []
 
-    @field_validator("lachman_tests")
-    @classmethod
-    def _has_injured(cls, tests):
-        if not any(t.knee == "injured" for t in tests):
-            raise ValueError("no test of the injured knee: the calibration needs one")
-        return tests
+    @model_validator(mode="after")
+    def _has_injured(self):
+        if not any(t.knee == "injured" for t in self.lachman_tests) and \
+                not any(t.knee == "injured" and t.protocol.pulls_anterior for t in self.tests):
+            raise ValueError("lachman_tests: no Lachman or anterior drawer of the injured knee: the calibration "
+                             "needs one")
+        return self
 
 
 class ReportBatchRequest(BaseModel):

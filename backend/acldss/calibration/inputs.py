@@ -23,6 +23,7 @@ CSV_COLUMNS = ("force_n", "anterior_translation_mm")
 # maximum: wide enough for any patient, narrow enough to catch centimetres typed as mm.
 MRI_LIMITS_MM = {"acl_length_mm": (11.5, 82.0), "pcl_length_mm": (16.0, 76.0),
                  "mcl_length_mm": (30.0, 254.0), "lcl_length_mm": (25.0, 120.0)}
+MIN_LACHMAN_POINTS = 3  # unloaded and two loads: a curve, not a line
 MAX_POINTS = 50  # a manual test has 3-10 readings; 50 is any instrument's log, not an attack's
 MAX_FORCE_N = 500.0  # far above any arthrometer (KT-1000: 134 N by hand)
 MAX_TRANSLATION_MM = 40.0  # beyond any knee, intact or torn
@@ -83,7 +84,7 @@ class LachmanTest(FiniteInput):
     flexion_deg: Annotated[float, Field(ge=0.0, le=120.0)] = 25.0
     knee: Literal["injured", "contralateral"] = "injured"
     date: Date | None = None
-    points: list[LachmanPoint] = Field(min_length=3, max_length=MAX_POINTS)
+    points: list[LachmanPoint] = Field(min_length=MIN_LACHMAN_POINTS, max_length=MAX_POINTS)
 
     @field_validator("points")
     @classmethod
@@ -238,18 +239,20 @@ POINTS = {"anterior_translation_mm": LachmanPoint, "posterior_translation_mm": P
 
 def _exam_test(test: StressTest):
     """The schema of one kind of test (``protocols.stress.TESTS``): its points' fields, its
-    devices and its usual flexion."""
+    devices and its usual flexion.  A Lachman needs as many points as ``LachmanTest`` (one
+    test, whichever way it is entered); the others two (unloaded and loaded)."""
     devices = Literal[tuple(DEVICE_NOISE[test.unit])]
     return type(f"{''.join(w.title() for w in test.kind.split('_'))}ExamTest", (_ExamTest,), {
         "__annotations__": {"kind": Literal[test.kind], "device": devices,
                             "flexion_deg": Annotated[float, Field(ge=0.0, le=120.0)],
                             "points": list[POINTS[test.reading]]},
         "device": "unspecified", "flexion_deg": test.flexion_deg,
-        "points": Field(min_length=2, max_length=MAX_POINTS),
+        "points": Field(min_length=MIN_LACHMAN_POINTS if test.kind == "lachman" else 2, max_length=MAX_POINTS),
         "__module__": __name__})
 
 
-ExamTest = Annotated[Union[tuple(_exam_test(t) for t in TESTS.values())], Field(discriminator="kind")]  # noqa: UP007
+EXAM_TEST_SCHEMAS = {kind: _exam_test(test) for kind, test in TESTS.items()}
+ExamTest = Annotated[Union[tuple(EXAM_TEST_SCHEMAS.values())], Field(discriminator="kind")]  # noqa: UP007
 
 
 class Examination(FiniteInput):
@@ -276,16 +279,19 @@ class Examination(FiniteInput):
         return cls(patient=patient, mri=mri, tests=tests)
 
 
+def without_kind_tag(loc) -> list:
+    """A field path without the union's tag (``tests.2.points.1.moment_nm``, not
+    ``tests.2.valgus_stress.points...``; ``body.points``, not ``body.lachman.points``): the
+    kind is the test's own field."""
+    loc = list(loc)
+    for i in range(1, len(loc)):
+        if loc[i] in TESTS and (loc[i - 1] == "body" or (isinstance(loc[i - 1], int) and "tests" in loc[:i])):
+            return loc[:i] + loc[i + 1:]
+    return loc
+
+
 def _exam_problems(err: ValidationError) -> list[str]:
-    """Field paths without the union's tag (``tests.2.points.1.moment_nm``, not
-    ``tests.2.valgus_stress.points...``): the kind is the test's own field."""
-    problems = []
-    for e in err.errors():
-        loc = list(e["loc"])
-        if len(loc) > 2 and loc[0] == "tests" and isinstance(loc[1], int) and loc[2] in TESTS:
-            del loc[2]
-        problems.append(f"{'.'.join(str(p) for p in loc) or '(file)'}: {e['msg']}")
-    return problems
+    return [f"{'.'.join(str(p) for p in without_kind_tag(e['loc'])) or '(file)'}: {e['msg']}" for e in err.errors()]
 
 
 def read_exam(path: str | Path) -> Examination:

@@ -1,4 +1,4 @@
-"""The tables.  Patient data lives in patients, lachman_tests, mri and the results of
+"""The tables.  Patient data lives in patients, exam_tests, mri and the results of
 their jobs; everything that reads or writes it leaves an audit row."""
 
 from __future__ import annotations
@@ -91,10 +91,14 @@ class Patient(Base):
     updated_at: Mapped[datetime] = mapped_column(default=now, onupdate=now)
 
 
-class LachmanTestRow(Base):
-    __tablename__ = "lachman_tests"
+class ExamTestRow(Base):
+    """One stress test of the examination (``calibration.inputs.ExamTest``): its kind
+    (``protocols.stress.TESTS``) and its points in that kind's fields."""
+
+    __tablename__ = "exam_tests"
     id: Mapped[int] = mapped_column(primary_key=True)
     patient_id: Mapped[int] = mapped_column(ForeignKey("patients.id", ondelete="CASCADE"), index=True)
+    kind: Mapped[str] = mapped_column(String(32))
     device: Mapped[str] = mapped_column(String(16))
     flexion_deg: Mapped[float] = mapped_column(Float)
     knee: Mapped[str] = mapped_column(String(16))

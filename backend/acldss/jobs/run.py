@@ -9,8 +9,8 @@ import socket
 import time
 import uuid
 
-from ..calibration import calibrate
-from ..calibration.inputs import LachmanTest, MriLengths, Patient
+from ..calibration import calibrate_exam
+from ..calibration.inputs import Examination, LachmanTest, MriLengths, Patient
 from ..config import settings
 from ..db.models import Job, JobKind, JobStatus, KneeModelRow
 from ..db.session import new_session
@@ -53,14 +53,21 @@ class Reporter:
             self.cancelled = state.renew(self.job_id, self.worker_id, self.fraction, self.message) or self.cancelled
 
 
-def _calibration(inputs: dict, reporter: Reporter) -> tuple[dict, list[KneeModelRow]]:
-    result = calibrate(
-        load_spec(DEFAULT_MODEL), Patient.model_validate(inputs["patient"]),
-        LachmanTest.model_validate(inputs["injured"]),
+def examination_of(inputs: dict) -> Examination:
+    """A calibration job's examination; a job queued before the examination (release 0005's
+    migration) carries its one or two Lachman tests instead."""
+    if "exam" in inputs:
+        return Examination.model_validate(inputs["exam"])
+    return Examination.of_lachman(
+        Patient.model_validate(inputs["patient"]), LachmanTest.model_validate(inputs["injured"]),
         LachmanTest.model_validate(inputs["contralateral"]) if inputs.get("contralateral") else None,
-        MriLengths.model_validate(inputs["mri"]) if inputs.get("mri") else None,
-        starts=inputs.get("starts", 8), seed=inputs.get("seed", 0), workers=_processes(),
-        progress=reporter.progress, cancel=reporter.cancel)
+        MriLengths.model_validate(inputs["mri"]) if inputs.get("mri") else None)
+
+
+def _calibration(inputs: dict, reporter: Reporter) -> tuple[dict, list[KneeModelRow]]:
+    result = calibrate_exam(load_spec(DEFAULT_MODEL), examination_of(inputs), starts=inputs.get("starts", 8),
+                            seed=inputs.get("seed", 0), workers=_processes(), progress=reporter.progress,
+                            cancel=reporter.cancel)
     models = []
     for kind, spec in (("calibrated", result.injured), ("intact_twin", result.intact_twin)):
         models.append(KneeModelRow(content_hash=compile_model(spec).content_hash, patient_id=inputs["patient_id"],

@@ -5,7 +5,9 @@ Input: a CSV with one row per Lachman point and the columns ``code, birth_year, 
 height_m, mass_kg, injured_side, knee, device, flexion_deg, force_n,
 anterior_translation_mm`` (optional: ``acl_length_mm, pcl_length_mm, mcl_length_mm,
 lcl_length_mm``), or a folder of JSON files, one per patient: ``{"code", "birth_year",
-"sex", "height_m", "mass_kg", "injured_side", "mri": {...}, "lachman_tests": [...]}``.
+"sex", "height_m", "mass_kg", "injured_side", "mri": {...}, "lachman_tests": [...], "tests": [...]}``
+where ``tests`` are any tests of the examination (the exam file's ``tests``) and either list
+may be left out.
 """
 
 from __future__ import annotations
@@ -17,8 +19,8 @@ from pathlib import Path
 
 from pydantic import BaseModel
 
-from ..calibration import calibrate
-from ..calibration.inputs import LachmanTest, MriLengths, PatientIn
+from ..calibration import calibrate_exam
+from ..calibration.inputs import Examination, LachmanTest, Patient, PatientIn
 from ..knee.model import compile_model
 from ..knee.schema import DEFAULT_MODEL, load_spec
 from ..outcomes import classify
@@ -87,6 +89,15 @@ def read_patients(source: str | Path) -> list[dict]:
             for p in patients.values()]
 
 
+def record_examination(patient: PatientIn, record: dict) -> Examination:
+    """A record's examination: its Lachman tests (CSV rows or ``lachman_tests``, at least
+    three points each) and its other ``tests``."""
+    lachman = [LachmanTest.model_validate(t).model_dump() | {"kind": "lachman"} for t in record.get("lachman_tests", [])]
+    body = patient.model_dump(by_alias=True, include=set(Patient.model_fields))
+    return Examination.model_validate({"patient": body, "mri": record.get("mri"),
+                                       "tests": lachman + list(record.get("tests", []))})
+
+
 def report_one(task, progress=None, cancel=None) -> ReportRow:
     """One patient: calibrated, planned and reported into ``out_dir``; the summary row."""
     record, out_dir, starts, options, report_date = task
@@ -97,18 +108,14 @@ def report_one(task, progress=None, cancel=None) -> ReportRow:
             raise ValueError(record["_error"])
         patient = PatientIn.model_validate({k: record.get(k) for k in ("code", "birth_year", "sex", "height_m",
                                                                        "mass_kg", "injured_side")})
-        tests = [LachmanTest.model_validate(t) for t in record.get("lachman_tests", [])]
-        mri = MriLengths.model_validate(record["mri"]) if record.get("mri") else None
-        injured = next((t for t in tests if t.knee == "injured"), None)
-        if injured is None:
-            raise ValueError("lachman_tests: no test of the injured knee")
-        contralateral = next((t for t in tests if t.knee == "contralateral"), None)
-        calibration = calibrate(load_spec(DEFAULT_MODEL), patient, injured, contralateral, mri, starts=starts, workers=1,
-                                progress=None if progress is None else lambda f, m: progress(0.6 * f, m), cancel=cancel)
+        exam = record_examination(patient, record)
+        calibration = calibrate_exam(load_spec(DEFAULT_MODEL), exam, starts=starts, workers=1,
+                                     progress=None if progress is None else lambda f, m: progress(0.6 * f, m),
+                                     cancel=cancel)
         planned = plan(compile_model(calibration.injured), compile_model(calibration.intact_twin), options, workers=1,
                        progress=None if progress is None else lambda f, m: progress(0.6 + 0.35 * f, m), cancel=cancel)
         planned.models = {"injured": compile_model(calibration.injured).content_hash}
-        content = report_content(code, patient, tests, mri, calibration.summary(), planned, report_date)
+        content = report_content(code, patient, exam.tests, exam.mri, calibration.summary(), planned, report_date)
         pdf = write_pdf(content, Path(out_dir) / f"{code}.pdf")
         write_html(content, Path(out_dir) / f"{code}.html")
         best = planned.candidates[0]

@@ -11,7 +11,7 @@ from importlib.metadata import version
 from pydantic import BaseModel
 
 from ..calibration import CalibrationSummary, FitSummary
-from ..calibration.inputs import LachmanTest, MriLengths, Patient
+from ..calibration.inputs import ExamTest, MriLengths, Patient
 from ..planning.candidates import Candidate
 from ..planning.result import ActivityStrains, LachmanAssessment, LachmanCurve, PlanResult, ReferenceLachman, Uncertainty
 from ..planning.table import KIND_LABEL
@@ -89,7 +89,7 @@ class ReportContent(BaseModel):
     uncertainty: Uncertainty | None = None
 
 
-def report_content(code: str, patient: Patient, tests: list[LachmanTest], mri: MriLengths | None,
+def report_content(code: str, patient: Patient, tests: list[ExamTest], mri: MriLengths | None,
                    calibration: CalibrationSummary, plan: PlanResult, report_date: str) -> ReportContent:
     best = plan.candidates[0]
     grid = [c for c in plan.candidates if (c.kind, c.graft, c.tension_value) == (best.kind, best.graft,

@@ -20,6 +20,7 @@ from ..knee.model import compile_model  # noqa: E402
 from ..knee.names import ACL, LIGAMENTS  # noqa: E402
 from ..knee.schema import loads_spec  # noqa: E402
 from ..planning.graft import graft_bundles  # noqa: E402
+from ..protocols.stress import TESTS  # noqa: E402
 from .content import ReportContent  # noqa: E402
 
 A4 = (8.27, 11.69)
@@ -169,16 +170,25 @@ def _graft_3d(c: ReportContent, size):
     return fig
 
 
+def _test_line(t: dict) -> str:
+    """One entered test: its kind, knee, device and flexion, then load → reading per point."""
+    test = TESTS[t["kind"]]
+    load_unit = "N" if test.load == "force" else "N m"
+    return (f"{test.kind.replace('_', ' ').capitalize()} ({t['knee']} knee, {t['device']}, {t['flexion_deg']}°): " +
+            ", ".join(f"{q[test.magnitude_field]:g} {load_unit} → {q[test.reading]:g} {test.unit}" for q in t["points"]))
+
+
 def _summary_lines(c: ReportContent) -> list[str]:
     p = c.inputs["patient"]
     lines = [f"Patient {c.code} · report date {c.date}",
              f"Height {p['height_m']} m, mass {p['mass_kg']} kg, injured side {p['injured_side']}"
              + (f", {p['sex']}, born {p['birth_year']}" if p.get("sex") else ""),
              "MRI lengths: " + (", ".join(f"{k} {v} mm" for k, v in (c.inputs["mri"] or {}).items() if v) or "none")]
-    for t in c.inputs["tests"]:
-        lines.append(f"Lachman ({t['knee']} knee, {t['device']}, {t['flexion_deg']}°): " +
-                     ", ".join(f"{q['force_n']:g} N → {q['anterior_translation_mm']:g} mm" for q in t["points"]))
-    lines.append(f"Calibration: fit RMS {c.calibration.rms_mm:.2f} mm; {c.calibration.starts} starts.")
+    lines += [_test_line(t) for t in c.inputs["tests"]]
+    rotation = f", {c.calibration.rms_deg:.2f}° over the rotation tests" if c.calibration.rms_deg is not None else ""
+    lines.append(f"Calibration: fit RMS {c.calibration.rms_mm:.2f} mm{rotation}; {c.calibration.starts} starts; "
+                 f"{len(c.calibration.identifiable)} of {len(c.calibration.identifiable) + len(c.calibration.unidentifiable)}"
+                 " parameters identifiable.")
     lines.append(f"Recommended: {c.recommended}. Intact knee: {c.reference.att_134_mm:.1f} mm at 134 N.")
     if c.uncertainty:
         lines.append("Uncertainty: " + c.uncertainty.summary)

@@ -1,23 +1,27 @@
-"""Patients and their data: Lachman tests, MRI lengths, and the jobs run for them."""
+"""Patients and their data: the examination's tests, MRI lengths, and the jobs run for them."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Response, status
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, HTTPException, Query, Response, status
 from fastapi.responses import JSONResponse
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from ...calibration import CalibrationSummary
-from ...calibration.inputs import LachmanTest, MriLengths, PatientIn
-from ...db.models import Job, JobKind, JobStatus, KneeModelRow, LachmanTestRow, MriRow, Patient, Role, User
+from ...calibration.inputs import Examination, ExamTest, LachmanTest, MriLengths, PatientIn
+from ...db.models import ExamTestRow, Job, JobKind, JobStatus, KneeModelRow, MriRow, Patient, Role, User
 from ...jobs import state
 from ...jobs.queue import enqueue
 from ...knee.schema import DEFAULT_MODEL
 from ...planning.result import PlanResult
+from ...protocols.stress import TESTS
 from ..deps import CurrentUser, IdempotencyKey, PageDep, SessionDep, audit, owned_patient
 from ..results import stored_result
 from ..schemas import (
     CalibrationRequest,
+    ExamTestOut,
     JobCreated,
     JobListItem,
     LachmanRequest,
@@ -30,6 +34,8 @@ from ..schemas import (
 from .viewer import stop_viewers
 
 router = APIRouter(prefix="/api/v1/patients", tags=["patients"])
+TestKind = Literal[tuple(TESTS)]
+Knee = Literal["injured", "contralateral"]
 
 
 def _out(p: Patient) -> PatientOut:
@@ -102,33 +108,75 @@ async def delete_patient(patient_id: int, user: CurrentUser, session: SessionDep
     return Response(status_code=204)
 
 
-@router.post("/{patient_id}/lachman-tests", response_model=LachmanTestOut, status_code=201,
-             responses=errors(404))
-async def add_lachman_test(patient_id: int, body: LachmanTest, user: CurrentUser,
-                           session: SessionDep):
+def _store(session, user, patient_id: int, test: ExamTest | LachmanTest, kind: str) -> ExamTestRow:
     owned_patient(session, user, patient_id)
-    row = LachmanTestRow(patient_id=patient_id, device=body.device, flexion_deg=body.flexion_deg, knee=body.knee,
-                         date=body.date, points=[p.model_dump() for p in body.points])
+    row = ExamTestRow(patient_id=patient_id, kind=kind, device=test.device, flexion_deg=test.flexion_deg,
+                      knee=test.knee, date=test.date, points=[p.model_dump() for p in test.points])
     session.add(row)
     session.flush()
-    audit(session, user, "create", "lachman_test", row.id, patient_id)
+    audit(session, user, "create", "exam_test", row.id, patient_id)
+    return row
+
+
+def _fields_of(row: ExamTestRow, kind: bool = True) -> dict:
+    return {"id": row.id, **({"kind": row.kind} if kind else {}), "device": row.device, "flexion_deg": row.flexion_deg, "knee": row.knee,
+            "date": row.date, "points": row.points}
+
+
+def _tests_page(session, user, patient_id: int, page, kind: str | None, knee: str | None) -> tuple[list, int]:
+    owned_patient(session, user, patient_id)
+    offset, limit = page
+    query = select(ExamTestRow).where(ExamTestRow.patient_id == patient_id)
+    if kind:
+        query = query.where(ExamTestRow.kind == kind)
+    if knee:
+        query = query.where(ExamTestRow.knee == knee)
+    total = session.scalar(select(func.count()).select_from(query.subquery()))
+    rows = session.scalars(query.order_by(ExamTestRow.id).offset(offset).limit(limit)).all()
+    audit(session, user, "read", "exam_tests", None, patient_id)
+    return rows, total
+
+
+@router.post("/{patient_id}/exam-tests", response_model=ExamTestOut, status_code=201, responses=errors(404))
+async def add_exam_test(patient_id: int, body: ExamTest, user: CurrentUser, session: SessionDep):
+    """One stress test of either knee (``kind``: lachman, anterior_drawer, posterior_drawer,
+    varus_stress, valgus_stress, internal_rotation, external_rotation), its points in that
+    kind's fields.  A calibration uses the newest test of each kind and knee."""
+    return _fields_of(_store(session, user, patient_id, body, body.kind))
+
+
+@router.get("/{patient_id}/exam-tests", response_model=Page[ExamTestOut], responses=errors(404))
+async def list_exam_tests(patient_id: int, page: PageDep, user: CurrentUser, session: SessionDep,
+                          kind: Annotated[TestKind | None, Query()] = None,
+                          knee: Annotated[Knee | None, Query()] = None):
+    rows, total = _tests_page(session, user, patient_id, page, kind, knee)
+    return Page(items=[_fields_of(r) for r in rows], total=total, offset=page[0], limit=page[1])
+
+
+@router.delete("/{patient_id}/exam-tests/{test_id}", status_code=204, responses=errors(404))
+async def delete_exam_test(patient_id: int, test_id: int, user: CurrentUser, session: SessionDep):
+    """A test entered by mistake; the calibrations already run keep the inputs they used."""
+    owned_patient(session, user, patient_id)
+    row = session.get(ExamTestRow, test_id)
+    if row is None or row.patient_id != patient_id:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no test {test_id} for patient {patient_id}")
+    audit(session, user, "delete", "exam_test", test_id, patient_id)
+    session.delete(row)
+    return Response(status_code=204)
+
+
+@router.post("/{patient_id}/lachman-tests", response_model=LachmanTestOut, status_code=201,
+             responses=errors(404))
+async def add_lachman_test(patient_id: int, body: LachmanTest, user: CurrentUser, session: SessionDep):
+    """A Lachman test (at least three points): the same store as ``exam-tests``."""
+    row = _store(session, user, patient_id, body, "lachman")
     return LachmanTestOut(id=row.id, **body.model_dump())
-
-
-def _test(row: LachmanTestRow) -> LachmanTest:
-    return LachmanTest(device=row.device, flexion_deg=row.flexion_deg, knee=row.knee, date=row.date, points=row.points)
 
 
 @router.get("/{patient_id}/lachman-tests", response_model=Page[LachmanTestOut], responses=errors(404))
 async def list_lachman_tests(patient_id: int, page: PageDep, user: CurrentUser, session: SessionDep):
-    owned_patient(session, user, patient_id)
-    offset, limit = page
-    query = select(LachmanTestRow).where(LachmanTestRow.patient_id == patient_id)
-    total = session.scalar(select(func.count()).select_from(query.subquery()))
-    rows = session.scalars(query.order_by(LachmanTestRow.id).offset(offset).limit(limit)).all()
-    audit(session, user, "read", "lachman_tests", None, patient_id)
-    return Page(items=[LachmanTestOut(id=r.id, **_test(r).model_dump()) for r in rows], total=total,
-                offset=offset, limit=limit)
+    rows, total = _tests_page(session, user, patient_id, page, "lachman", None)
+    return Page(items=[LachmanTestOut(**_fields_of(r, kind=False)) for r in rows], total=total, offset=page[0], limit=page[1])
 
 
 @router.put("/{patient_id}/mri", response_model=MriLengths, responses=errors(404))
@@ -164,10 +212,23 @@ def _start(session, user, kind, patient_id, inputs, key, response) -> JobCreated
     return JobCreated(job_id=job.id, status_url=url)
 
 
-def _latest(session, patient_id, knee) -> LachmanTestRow | None:
-    return session.scalar(select(LachmanTestRow).where(LachmanTestRow.patient_id == patient_id,
-                                                       LachmanTestRow.knee == knee)
-                          .order_by(LachmanTestRow.id.desc()).limit(1))
+def _examination(session, patient: Patient) -> Examination:
+    """The patient's examination: the newest test of each kind and knee, the patient's body
+    size and the MRI lengths."""
+    rows = session.scalars(select(ExamTestRow).where(ExamTestRow.patient_id == patient.id)
+                           .order_by(ExamTestRow.id.desc())).all()
+    newest = {}
+    for row in rows:
+        newest.setdefault((row.kind, row.knee), row)
+    if not any(knee == "injured" and TESTS[kind].pulls_anterior for kind, knee in newest):
+        raise _unprocessable("exam-tests", "add the injured knee's Lachman or anterior drawer before calibrating")
+    mri = session.get(MriRow, patient.id)
+    tests = [{k: v for k, v in _fields_of(r).items() if k != "id"} for r in sorted(newest.values(), key=lambda r: r.id)]
+    return Examination.model_validate({
+        "patient": {"height_m": patient.height_m, "mass_kg": patient.mass_kg, "sex": patient.sex,
+                    "birth_year": patient.birth_year, "side": patient.injured_side},
+        "mri": None if mri is None else {k: getattr(mri, k) for k in MriLengths.model_fields},
+        "tests": tests})
 
 
 def _unprocessable(field: str, message: str) -> HTTPException:
@@ -180,20 +241,8 @@ async def start_calibration(patient_id: int, response: Response, user: CurrentUs
                             body: CalibrationRequest | None = None, idempotency_key: IdempotencyKey = None):
     patient = owned_patient(session, user, patient_id)
     body = body or CalibrationRequest()
-    injured = _latest(session, patient_id, "injured")
-    if injured is None:
-        raise _unprocessable("lachman-tests", "add the injured knee's Lachman test before calibrating")
-    contralateral = _latest(session, patient_id, "contralateral")
-    mri = session.get(MriRow, patient_id)
-    inputs = {
-        "patient_id": patient_id,
-        "patient": {"height_m": patient.height_m, "mass_kg": patient.mass_kg, "sex": patient.sex,
-                    "birth_year": patient.birth_year, "side": patient.injured_side},
-        "injured": _test(injured).model_dump(mode="json"),
-        "contralateral": _test(contralateral).model_dump(mode="json") if contralateral else None,
-        "mri": None if mri is None else {k: getattr(mri, k) for k in MriLengths.model_fields},
-        "starts": body.starts, "seed": body.seed,
-    }
+    inputs = {"patient_id": patient_id, "exam": _examination(session, patient).model_dump(mode="json"),
+              "starts": body.starts, "seed": body.seed}
     return _start(session, user, JobKind.CALIBRATION, patient_id, inputs, idempotency_key, response)
 
 

@@ -14,10 +14,11 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from ...calibration import CalibrationSummary
-from ...calibration.inputs import MriLengths, PatientIn
-from ...db.models import Job, JobKind, JobStatus, MriRow, Result, Role, User
+from ...calibration.inputs import PatientIn
+from ...db.models import Job, JobKind, JobStatus, Result, Role, User
 from ...jobs import state
 from ...jobs.queue import enqueue
+from ...jobs.run import examination_of
 from ...planning.result import PlanResult
 from ...reports.batch import SUMMARY_COLUMNS, ReportJobResult, ReportRow
 from ...reports.content import report_content
@@ -25,7 +26,7 @@ from ...reports.render import MEDIA_TYPES, render
 from ..deps import CurrentUser, SessionDep, audit, owned_patient
 from ..results import stored_data
 from ..schemas import BatchOut, BatchRowOut, JobCreated, ReportBatchRequest, errors
-from .patients import _latest, _test, latest_finished
+from .patients import latest_finished
 
 router = APIRouter(tags=["reports"])
 BINARY = {"schema": {"type": "string", "format": "binary"}}
@@ -33,28 +34,28 @@ REPORT_FILE = {200: {"description": "the report as a PDF or an HTML page",
                      "content": {media: BINARY for media in MEDIA_TYPES.values()}}}
 
 
-def _latest_result(session: Session, patient_id: int, kind: str) -> dict:
+def _latest(session: Session, patient_id: int, kind: str) -> Job:
     job = latest_finished(session, patient_id, kind)
     if job is None:
         raise HTTPException(status.HTTP_409_CONFLICT, f"this patient has no finished {kind} yet")
-    return stored_data(session, job.id)
+    return job
 
 
 @router.get("/api/v1/patients/{patient_id}/report.{fmt}", response_class=Response,
             responses={**REPORT_FILE, **errors(404, 409)})
 async def patient_report(patient_id: int, fmt: str, user: CurrentUser, session: SessionDep):
+    """The report of the newest calibration and plan, with the examination that calibration
+    was fitted to (not the tests entered since)."""
     if fmt not in MEDIA_TYPES:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "reports come as .pdf or .html")
     p = owned_patient(session, user, patient_id)
-    calibration = CalibrationSummary.model_validate(_latest_result(session, patient_id, JobKind.CALIBRATION))
-    planned = PlanResult.model_validate(_latest_result(session, patient_id, JobKind.PLAN))
+    calibration_job = _latest(session, patient_id, JobKind.CALIBRATION)
+    calibration = CalibrationSummary.model_validate(stored_data(session, calibration_job.id))
+    planned = PlanResult.model_validate(stored_data(session, _latest(session, patient_id, JobKind.PLAN).id))
     patient = PatientIn(code=p.code, birth_year=p.birth_year, sex=p.sex, height_m=p.height_m, mass_kg=p.mass_kg,
                         injured_side=p.injured_side)
-    tests = [t for t in (_latest(session, patient_id, "injured"), _latest(session, patient_id, "contralateral")) if t]
-    mri_row = session.get(MriRow, patient_id)
-    mri = None if mri_row is None else MriLengths(**{k: getattr(mri_row, k) for k in MriLengths.model_fields})
-    content = report_content(p.code, patient, [_test(t) for t in tests], mri, calibration, planned,
-                             date.today().isoformat())
+    exam = examination_of(calibration_job.inputs)
+    content = report_content(p.code, patient, exam.tests, exam.mri, calibration, planned, date.today().isoformat())
     audit(session, user, "read", "report", fmt, patient_id)
     return Response(render(content, fmt), media_type=MEDIA_TYPES[fmt],
                     headers={"Content-Disposition": f'attachment; filename="acldss-{p.code}.{fmt}"'})
