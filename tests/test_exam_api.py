@@ -54,6 +54,7 @@ def test_each_kind_is_stored_listed_and_deleted(service, clinician, patient, exa
     assert other.delete(f"/api/v1/patients/{pid}/exam-tests/{valgus['id']}").status_code == 404
     assert clinician.delete(f"/api/v1/patients/{pid}/exam-tests/{valgus['id']}").status_code == 204
     assert clinician.delete(f"/api/v1/patients/{pid}/exam-tests/{valgus['id']}").status_code == 404
+    assert clinician.delete(f"/api/v1/patients/{pid}/exam-tests/{2**80}").status_code == 404  # beyond any row id
     assert clinician.get(f"/api/v1/patients/{pid}/exam-tests").json()["total"] == len(exam.tests)
 
 

@@ -17,7 +17,7 @@ from ...jobs.queue import enqueue
 from ...knee.schema import DEFAULT_MODEL
 from ...planning.result import PlanResult
 from ...protocols.stress import TESTS
-from ..deps import CurrentUser, IdempotencyKey, PageDep, SessionDep, audit, owned_patient
+from ..deps import CurrentUser, IdempotencyKey, PageDep, SessionDep, audit, in_range, owned_patient
 from ..results import stored_result
 from ..schemas import (
     CalibrationRequest,
@@ -157,7 +157,7 @@ async def list_exam_tests(patient_id: int, page: PageDep, user: CurrentUser, ses
 async def delete_exam_test(patient_id: int, test_id: int, user: CurrentUser, session: SessionDep):
     """A test entered by mistake; the calibrations already run keep the inputs they used."""
     owned_patient(session, user, patient_id)
-    row = session.get(ExamTestRow, test_id)
+    row = session.get(ExamTestRow, test_id) if in_range(test_id) else None
     if row is None or row.patient_id != patient_id:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no test {test_id} for patient {patient_id}")
     audit(session, user, "delete", "exam_test", test_id, patient_id)
