@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 from acldss.calibration import calibrate
-from acldss.calibration.inputs import LachmanTest, Patient
+from acldss.calibration.inputs import Examination, LachmanTest, Patient
 from acldss.knee.model import compile_model
 from acldss.knee.schema import dumps_spec, loads_spec
 from acldss.planning.candidates import PlanOptions, Pretension
@@ -75,7 +75,8 @@ def test_a_knee_without_uncertainty_gives_its_best_certainty(knee):
 def test_the_report_shows_each_candidates_chance_of_being_best(calibration, calibrated):
     test, result = calibration
     planned = plan_under_uncertainty(*calibrated, OPTIONS, samples=4, workers=1)
-    content = report_content("KNEE-U", PATIENT, [test], None, result.summary(), planned, "2026-12-16")
+    exam = Examination.of_lachman(PATIENT, test)
+    content = report_content("KNEE-U", PATIENT, exam.tests, None, result.summary(), planned, "2026-12-16")
     page = render(content, "html").decode()
     assert "<th>P(best)</th>" in page and html.escape(planned.uncertainty.summary) in page
     for candidate in planned.candidates[:len(content.top)]:
