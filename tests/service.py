@@ -92,13 +92,15 @@ class Service:
         self.processes.append(process)
         return process
 
-    def serve(self, workers: int = 1) -> None:
-        self.start("serve", "--port", str(self.port), "--viewer-port", str(self.viewer_port), "--workers", str(workers))
+    def serve(self, workers: int = 1, ready: str = "/readyz") -> subprocess.Popen:
+        """The server, once ``ready`` answers 200 (``/healthz`` for one whose queue is down)."""
+        process = self.start("serve", "--port", str(self.port), "--viewer-port", str(self.viewer_port),
+                             "--workers", str(workers))
         deadline = time.monotonic() + READY_WITHIN_S
         while time.monotonic() < deadline:
             try:
-                if httpx.get(f"{self.url}/readyz", timeout=2).status_code == 200:
-                    return
+                if httpx.get(f"{self.url}{ready}", timeout=2).status_code == 200:
+                    return process
             except httpx.HTTPError:
                 pass
             time.sleep(0.3)

@@ -1,6 +1,9 @@
-"""Jobs under failure: a killed worker, two workers racing, the database restarting;
-and the migrations against the models."""
+"""Jobs under failure: a killed worker, two workers racing, the database restarting, an API
+that dies between commit and enqueue, a job past its time limit, one user's batch beside
+another's job, per-user bounds; and the migrations against the models."""
 
+import base64
+import json
 import subprocess
 import time
 
@@ -8,11 +11,12 @@ import httpx
 import pytest
 from acldss.db.migrate import alembic_config, upgrade
 from acldss.db.models import Base, Job, Result
+from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from alembic.script import ScriptDirectory
 from service import INJURED, PATIENT, POSTGRES_URL, Service, environment, free_port, reset_postgres, reset_redis, wait_for
-from sqlalchemy import create_engine, func, select, text
+from sqlalchemy import JSON, bindparam, create_engine, func, select, text
 
 
 def database(service: Service):
@@ -115,3 +119,138 @@ def test_migrations_build_exactly_the_models(url, tmp_path):
         assert connection.scalar(text("SELECT version_num FROM alembic_version")) == head
     engine.dispose()
     assert differences == []
+
+
+def until_finished(engine, job_id: str, timeout_s: float = 120) -> Job:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        with engine.connect() as connection:
+            job = connection.execute(select(Job).where(Job.id == job_id)).first()
+        if job.status in ("succeeded", "failed", "cancelled"):
+            return job
+        time.sleep(0.3)
+    raise AssertionError(f"job {job_id} never finished: {job.status}")
+
+
+def test_a_job_committed_but_never_enqueued_runs_once(tmp_path):
+    """The API commits the job, cannot reach the queue, and dies: the job was in the outbox
+    with its row, so a worker's dispatcher sends it later, and it runs once."""
+    env = environment(tmp_path, "sqlite")
+    cut_off = Service({**env, "ACLDSS_QUEUE_URL": "redis://127.0.0.1:1/0"}, free_port())  # nothing listens there
+    api = cut_off.serve(workers=0, ready="/healthz")
+    try:
+        client, pid = setup_patient(cut_off)
+        created = client.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 2})
+        assert created.status_code == 202  # accepted: the outbox holds it
+        job_id = created.json()["job_id"]
+        engine = database(cut_off)
+        with engine.connect() as connection:
+            assert connection.execute(select(Job.status, Job.dispatch_pending).where(Job.id == job_id)).one() == (
+                "queued", True)
+        cut_off.kill(api)  # SIGKILL: nothing of the API runs after this
+    finally:
+        cut_off.stop()
+    workers = Service(env, free_port())
+    workers.start("worker", "--workers", "1")
+    try:
+        job = until_finished(engine, job_id)
+        assert job.status == "succeeded" and job.attempts == 1
+        with engine.connect() as connection:
+            assert connection.scalar(select(func.count()).select_from(Result).where(Result.job_id == job_id)) == 1
+    finally:
+        workers.stop()
+        engine.dispose()
+
+
+def test_a_job_past_its_time_limit_fails_saying_so(tmp_path):
+    svc = Service(environment(tmp_path, "sqlite", ACLDSS_TIME_LIMIT_CALIBRATION_S="1"), free_port())
+    svc.serve(workers=1)
+    try:
+        client, pid = setup_patient(svc)
+        job = wait_for(client, client.post(f"/api/v1/patients/{pid}/calibrations",
+                                           json={"starts": 24}).json()["status_url"])
+        assert job["status"] == "failed" and job["attempts"] == 1
+        assert "time limit" in job["error"] and "ACLDSS_TIME_LIMIT_CALIBRATION_S" in job["error"]
+    finally:
+        svc.stop()
+
+
+def test_one_users_big_batch_does_not_starve_anothers_job(tmp_path):
+    """200 simulations of one user queued before another user's one: with two places on the
+    queue, the other user's job takes the next free place and finishes while nearly all of
+    the 200 still wait."""
+    svc = Service(environment(tmp_path, "sqlite", ACLDSS_DISPATCH_AHEAD="2"), free_port())
+    svc.serve(workers=1)
+    try:
+        busy, pid = setup_patient(svc)
+        generic = {"model": "generic", "forces_n": [0, 67, 134]}
+        batch = [busy.post(f"/api/v1/patients/{pid}/simulations", json=generic).json()["job_id"] for _ in range(200)]
+        other = svc.user("dr-other", "clinician")
+        other_pid = other.post("/api/v1/patients", json={**PATIENT, "code": "OTHER"}).json()["id"]
+        single = wait_for(other, other.post(f"/api/v1/patients/{other_pid}/simulations",
+                                            json=generic).json()["status_url"])
+        assert single["status"] == "succeeded"
+        engine = database(svc)
+        with engine.connect() as connection:
+            waiting = connection.scalar(select(func.count()).select_from(Job).where(
+                Job.id.in_(batch), Job.status == "queued"))
+        engine.dispose()
+        assert waiting >= 150, waiting
+    finally:
+        svc.stop()
+
+
+def test_a_users_jobs_are_bounded(tmp_path):
+    svc = Service(environment(tmp_path, "sqlite", ACLDSS_USER_MAX_JOBS="2"), free_port())
+    svc.serve(workers=0)  # nothing runs: the jobs stay queued
+    try:
+        client, pid = setup_patient(svc)
+        for seed in range(2):
+            assert client.post(f"/api/v1/patients/{pid}/calibrations", json={"seed": seed}).status_code == 202
+        refused = client.post(f"/api/v1/patients/{pid}/calibrations", json={"seed": 9})
+        assert refused.status_code == 429 and int(refused.headers["retry-after"]) > 0
+        assert "2 jobs queued or running" in refused.json()["detail"]
+        batch = client.post("/api/v1/reports/batch", json={"patients": [{**PATIENT, "lachman_tests": [INJURED]}]})
+        assert batch.status_code == 429
+        first = client.get(f"/api/v1/patients/{pid}/calibrations").json()["items"][0]
+        assert client.post(f"/api/v1/jobs/{first['job_id']}/cancel").status_code in (200, 202)
+        assert client.post(f"/api/v1/patients/{pid}/calibrations", json={"seed": 9}).status_code == 202
+    finally:
+        svc.stop()
+
+
+@pytest.mark.parametrize("url", ["sqlite", POSTGRES_URL])
+def test_report_files_move_out_of_their_results(url, tmp_path):
+    """Migration 0006: a report job's base64 PDF in its result becomes an artefact, and a
+    queued job that may never have reached the queue is marked for the dispatcher."""
+    if url == "sqlite":
+        url = f"sqlite:///{tmp_path / 'm.db'}"
+    else:
+        reset_postgres()
+    command.upgrade(alembic_config(url), "0005")
+    engine = create_engine(url)
+    pdf = b"%PDF-1.4 a report"
+    with engine.begin() as connection:
+        connection.execute(text("INSERT INTO users (id, username, password_hash, role, disabled, created_at) "
+                                "VALUES (1, 'dr', 'x', 'clinician', false, CURRENT_TIMESTAMP)"))
+        for job_id, status in (("r1", "succeeded"), ("q1", "queued")):
+            connection.execute(text(
+                "INSERT INTO jobs (id, kind, owner_id, status, progress, message, inputs, attempts, max_attempts, "
+                "cancel_requested, created_at) VALUES (:id, 'report', 1, :status, 0, '', '{}', 0, 3, false, "
+                "CURRENT_TIMESTAMP)"), {"id": job_id, "status": status})
+        connection.execute(text("INSERT INTO results (job_id, data, created_at) VALUES ('r1', :data, "
+                                "CURRENT_TIMESTAMP)").bindparams(bindparam("data", type_=JSON)),
+                           {"data": {"summary": {"code": "P"}, "files": {"pdf": base64.b64encode(pdf).decode()}}})
+    upgrade(url)
+    with engine.connect() as connection:
+        assert connection.execute(text("SELECT name, content FROM artefacts WHERE job_id = 'r1'")).one() == ("pdf", pdf)
+        data = connection.execute(select(Result.data).where(Result.job_id == "r1")).scalar()
+        assert data == {"summary": {"code": "P"}, "files": ["pdf"]}
+        pending = dict(connection.execute(select(Job.id, Job.dispatch_pending)).all())
+        assert pending == {"r1": False, "q1": True}
+    command.downgrade(alembic_config(url), "0005")
+    with engine.connect() as connection:
+        data = connection.execute(text("SELECT data FROM results")).scalar()
+        data = json.loads(data) if isinstance(data, str) else data
+        assert base64.b64decode(data["files"]["pdf"]) == pdf
+    engine.dispose()

@@ -10,6 +10,15 @@ ACLDSS_APP_ORIGIN, ACLDSS_VIEWER_ORIGIN
                       their public origins behind a reverse proxy (default: the request's host with
                       the listener's port); the viewer must have an origin of its own (api/origins.py)
 ACLDSS_LEASE_SECONDS  how long a worker owns a running job between renewals (default 60)
+ACLDSS_DISPATCH_AHEAD jobs waiting on the queue at once; the others wait in the outbox, dispatched
+                      least-loaded user first (default 8: a little more than the workers)
+ACLDSS_USER_MAX_RUNNING, ACLDSS_USER_MAX_JOBS
+                      per user: jobs on the queue or running at once (default 8), and jobs queued or
+                      running in all (default 2000, two full report batches); beyond, 429
+ACLDSS_TIME_LIMIT_<KIND>_S
+                      a job of that kind (CALIBRATION, PLAN, LACHMAN, REPORT) running longer is
+                      stopped and failed (defaults: TIME_LIMITS_S)
+ACLDSS_JOB_PROCESSES  engine processes per job (default 1; see jobs/run.py)
 ACLDSS_TOKEN_HOURS    lifetime of a login token (default 12)
 ACLDSS_API_KEY_DAYS   lifetime of an API key (default 90)
 ACLDSS_LOGIN_WINDOW_S, ACLDSS_LOGIN_USER_FAILURES, ACLDSS_LOGIN_ADDRESS_ATTEMPTS
@@ -27,6 +36,10 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+# generous bounds, not estimates: a default calibration takes 1-10 s, a default plan 10-60 s, a
+# plan over 64 knees drawn from the posterior a few minutes, a report a plan's time and a page
+TIME_LIMITS_S = {"calibration": 900.0, "plan": 1800.0, "lachman": 300.0, "report": 1800.0}
+
 
 @dataclass(frozen=True)
 class Settings:
@@ -40,6 +53,10 @@ class Settings:
     app_origin: str | None
     viewer_origin: str | None
     lease_seconds: float
+    dispatch_ahead: int  # jobs waiting on the queue at once (the rest wait in the outbox, in fair order)
+    user_max_running: int  # one user's jobs on the queue or running at once
+    user_max_jobs: int  # one user's jobs queued or running; beyond, 429
+    time_limits_s: dict  # per job kind: a job running longer is stopped and failed
     token_hours: float
     api_key_days: float
     login_window_s: float
@@ -81,6 +98,11 @@ def settings() -> Settings:
         app_origin=env.get("ACLDSS_APP_ORIGIN", "").rstrip("/") or None,
         viewer_origin=env.get("ACLDSS_VIEWER_ORIGIN", "").rstrip("/") or None,
         lease_seconds=float(env.get("ACLDSS_LEASE_SECONDS", "60")),
+        dispatch_ahead=int(env.get("ACLDSS_DISPATCH_AHEAD", "8")),
+        user_max_running=int(env.get("ACLDSS_USER_MAX_RUNNING", "8")),
+        user_max_jobs=int(env.get("ACLDSS_USER_MAX_JOBS", "2000")),
+        time_limits_s={kind: float(env.get(f"ACLDSS_TIME_LIMIT_{kind.upper()}_S", str(default)))
+                       for kind, default in TIME_LIMITS_S.items()},
         token_hours=float(env.get("ACLDSS_TOKEN_HOURS", "12")),
         api_key_days=float(env.get("ACLDSS_API_KEY_DAYS", "90")),
         login_window_s=float(env.get("ACLDSS_LOGIN_WINDOW_S", "900")),

@@ -39,7 +39,8 @@ ERRORS = {400: "the body could not be read as the declared content type (not UTF
           403: "forbidden: only an admin may do this, or the current password is wrong",
           404: "no such resource, or not yours (so its existence does not leak)",
           409: "the request conflicts with the resource's state", 413: "the request body is too large",
-          429: "too many attempts: wait the Retry-After header's seconds",
+          429: "too many attempts, or too many jobs of yours queued or running: wait the Retry-After header's "
+               "seconds",
           503: "the database is unavailable: retry after the Retry-After header's seconds"}
 
 

@@ -3,9 +3,12 @@ messages JSON, never pickle (``serializer.py``)."""
 
 from __future__ import annotations
 
+import logging
+
 from huey import RedisHuey, SqliteHuey
 
 from ..config import settings
+from . import dispatch
 from .run import run_job
 from .serializer import JsonSerializer
 
@@ -18,22 +21,35 @@ def _make_huey():
 
 
 HUEY = _make_huey()
+log = logging.getLogger("acldss.jobs")
 
 
 @HUEY.task(retries=0)
 def execute(job_id: str) -> None:
-    """Run a job; its row says whether it is still ours to run (see state.claim), and a
-    transient failure comes back after the delay the job's row set."""
-    delay = run_job(job_id)
-    if delay is not None:
-        enqueue(job_id, delay)
+    """Run a job (its row says whether it is still ours to run: see state.claim), then fill
+    the place it leaves on the queue."""
+    run_job(job_id)
+    dispatch_now()
 
 
-def enqueue(job_id: str, delay_s: float = 0.0) -> None:
-    if delay_s > 0:
-        execute.schedule((job_id,), delay=delay_s)
-    else:
-        execute(job_id)
+def _enqueue(job_id: str) -> None:
+    execute(job_id)
+
+
+def dispatch_now() -> int:
+    """One round of the outbox (``dispatch.py``): jobs the queue lost marked again, then the
+    chosen jobs sent.  Called after a job is created or finished, and by the reaper."""
+    dispatch.recover_lost(queue_empty=HUEY.pending_count() == 0)
+    return dispatch.dispatch(_enqueue)
+
+
+def dispatch_soon() -> None:
+    """The API's round after creating jobs, so that they start at once; if the queue is
+    unreachable they stay in the outbox and the reaper's next round sends them."""
+    try:
+        dispatch_now()
+    except Exception as err:  # noqa: BLE001 - the queue's or the database's: the outbox keeps the jobs
+        log.warning("dispatch after create: %s; the reaper will send the job(s)", type(err).__name__)
 
 
 def reachable() -> bool:

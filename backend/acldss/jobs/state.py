@@ -1,6 +1,7 @@
 """Job state changes, each one transaction, each guarded so that two workers can never
 both hold a job: a claim takes a queued job and a lease; only the lease holder may
-renew, finish or fail it; a reaper returns jobs whose lease ran out to the queue."""
+renew, finish or fail it; a reaper returns jobs whose lease ran out to the queue.  Every
+change to queued marks the job for the dispatcher (``dispatch.py``), which alone enqueues."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from ..config import settings
-from ..db.models import Job, JobStatus, KneeModelRow, Result, now
+from ..db.models import Artefact, Job, JobStatus, KneeModelRow, Result, now
 from ..db.session import new_session
 
 RETRY_BACKOFF_S = (5.0, 30.0, 120.0)
@@ -21,18 +22,21 @@ class JobLost(RuntimeError):
     """This worker no longer holds the job (its lease expired and another took it)."""
 
 
+def replayed(session: Session, owner_id: int, idempotency_key: str | None) -> Job | None:
+    """The job this owner made before with this idempotency key, if any."""
+    if idempotency_key is None:
+        return None
+    return session.scalar(select(Job).where(Job.owner_id == owner_id, Job.idempotency_key == idempotency_key))
+
+
 def create(session: Session, kind: str, owner_id: int, patient_id: int | None, inputs: dict,
-           idempotency_key: str | None = None) -> tuple[Job, bool]:
-    """A queued job, or the existing job for this owner's idempotency key; (job, created)."""
-    if idempotency_key is not None:
-        existing = session.scalar(select(Job).where(Job.owner_id == owner_id,
-                                                    Job.idempotency_key == idempotency_key))
-        if existing is not None:
-            return existing, False
+           idempotency_key: str | None = None) -> Job:
+    """A queued job, marked for the dispatcher (in this transaction: the outbox)."""
     job = Job(id=uuid.uuid4().hex, kind=kind, owner_id=owner_id, patient_id=patient_id, inputs=inputs,
-              idempotency_key=idempotency_key, status=JobStatus.QUEUED, progress=0.0, message="queued", attempts=0)
+              idempotency_key=idempotency_key, status=JobStatus.QUEUED, progress=0.0, message="queued", attempts=0,
+              dispatch_pending=True)
     session.add(job)
-    return job, True
+    return job
 
 
 def queue_position(session: Session, job: Job) -> int | None:
@@ -69,8 +73,9 @@ def renew(job_id: str, worker_id: str, progress: float, message: str) -> bool:
         return bool(session.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
 
 
-def succeed(job_id: str, worker_id: str, data: dict, models: list[KneeModelRow] = ()) -> None:
-    """The result, its model files and the status change, in one transaction."""
+def succeed(job_id: str, worker_id: str, data: dict, rows: list[KneeModelRow | Artefact] = ()) -> None:
+    """The result, the rows it made (model files, artefacts) and the status change, in one
+    transaction."""
     with new_session() as session, session.begin():
         result = session.execute(
             update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == JobStatus.RUNNING)
@@ -78,9 +83,9 @@ def succeed(job_id: str, worker_id: str, data: dict, models: list[KneeModelRow] 
         if result.rowcount != 1:
             raise JobLost(job_id)
         session.add(Result(job_id=job_id, data=data))
-        for model in models:
-            model.job_id = job_id
-            session.add(model)
+        for row in rows:
+            row.job_id = job_id
+            session.add(row)
 
 
 def finish_unsuccessfully(job_id: str, worker_id: str, status: str, error: str, retry: bool) -> float | None:
@@ -94,6 +99,7 @@ def finish_unsuccessfully(job_id: str, worker_id: str, status: str, error: str, 
             delay = RETRY_BACKOFF_S[min(job.attempts - 1, len(RETRY_BACKOFF_S) - 1)]
             job.status, job.worker_id, job.lease_expires_at = JobStatus.QUEUED, None, None
             job.not_before, job.error = now() + timedelta(seconds=delay), error
+            job.dispatch_pending = True  # the dispatcher sends it when not_before has passed
             job.message = f"attempt {job.attempts} failed; retrying in {delay:g} s"
             return delay
         job.status, job.error, job.finished_at, job.lease_expires_at = status, error, now(), None
@@ -110,14 +116,20 @@ def request_cancel(session: Session, job: Job) -> None:
         job.message = "cancelling"
 
 
-def reap() -> list[str]:
-    """Jobs whose worker vanished (lease expired) back to the queue, or failed if they have
-    used their attempts; returns the ids to enqueue again."""
+def active_jobs(session: Session, owner_id: int) -> int:
+    """A user's jobs queued or running (``ACLDSS_USER_MAX_JOBS`` bounds them)."""
+    return int(session.scalar(select(func.count()).select_from(Job).where(
+        Job.owner_id == owner_id, Job.status.in_((JobStatus.QUEUED, JobStatus.RUNNING)))))
+
+
+def reap() -> int:
+    """Jobs whose worker vanished (lease expired) back to the outbox, or failed if they have
+    used their attempts; returns how many go again."""
     with new_session() as session, session.begin():
         t = now()
         expired = session.scalars(select(Job).where(Job.status == JobStatus.RUNNING, Job.lease_expires_at < t)
                                   .with_for_update(skip_locked=True)).all()
-        again = []
+        again = 0
         for job in expired:
             job.worker_id, job.lease_expires_at = None, None
             if job.attempts >= job.max_attempts:
@@ -125,5 +137,6 @@ def reap() -> list[str]:
                 job.error = f"the worker running it was lost {job.attempts} times"
             else:
                 job.status, job.message = JobStatus.QUEUED, "re-queued: its worker stopped answering"
-                again.append(job.id)
+                job.dispatch_pending = True
+                again += 1
         return again

@@ -1,4 +1,5 @@
-"""The worker: huey's consumer with process workers, and a reaper for lost jobs."""
+"""The worker: huey's consumer with process workers, and a reaper for lost jobs that also
+dispatches the outbox."""
 
 from __future__ import annotations
 
@@ -10,28 +11,34 @@ import time
 from ..config import settings
 from ..db.session import engine
 from . import state
-from .queue import HUEY, enqueue
+from .queue import HUEY, dispatch_now
 
 log = logging.getLogger("acldss.jobs")
 
 
+DISPATCH_EVERY_S = 1.0  # the outbox's longest wait when no job is created or finished meanwhile
+
+
 def reap_once() -> int:
-    ids = state.reap()
-    for job_id in ids:
-        enqueue(job_id)
-    if ids:
-        log.warning("re-queued %d job(s) whose worker stopped answering", len(ids))
-    return len(ids)
+    count = state.reap()
+    if count:
+        log.warning("re-queued %d job(s) whose worker stopped answering", count)
+    return count
 
 
 def reaper_loop(interval_s: float | None = None) -> None:
+    """Lost jobs reaped every third of a lease, the outbox dispatched every second."""
     interval = interval_s or max(settings().lease_seconds / 3.0, 0.5)
+    last_reap = 0.0
     while True:
         try:
-            reap_once()
-        except Exception as err:  # the database may be restarting; try again next round
+            if time.monotonic() - last_reap >= interval:
+                reap_once()
+                last_reap = time.monotonic()
+            dispatch_now()
+        except Exception as err:  # the database or the queue may be restarting; try again next round
             log.warning("reaper: %s", type(err).__name__)
-        time.sleep(interval)
+        time.sleep(min(DISPATCH_EVERY_S, interval))
 
 
 def start_reaper_thread() -> threading.Thread:

@@ -50,7 +50,7 @@ class ReportRow(BaseModel):
 
 class ReportJobResult(BaseModel):
     summary: ReportRow
-    files: dict[str, str]  # "pdf", "html": base64
+    files: list[str]  # the artefacts made: "pdf", "html" (none when the patient's report failed)
 
 
 SUMMARY_COLUMNS = tuple(ReportRow.model_fields)

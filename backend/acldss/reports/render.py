@@ -6,6 +6,7 @@ import base64
 import html
 import io
 import tempfile
+import threading
 from pathlib import Path
 
 import matplotlib
@@ -254,8 +255,12 @@ def write_html(content: ReportContent, path: str | Path) -> Path:
     return path
 
 
+RENDERING = threading.Lock()  # pyplot's figures are process-wide state: one report at a time
+
+
 def render(content: ReportContent, fmt: str) -> bytes:
-    """The report as the bytes of a file of ``fmt`` (a key of MEDIA_TYPES)."""
+    """The report as the bytes of a file of ``fmt`` (a key of MEDIA_TYPES); safe to call
+    from several threads."""
     writer = {"pdf": write_pdf, "html": write_html}[fmt]
-    with tempfile.TemporaryDirectory() as folder:
+    with RENDERING, tempfile.TemporaryDirectory() as folder:
         return writer(content, Path(folder) / f"report.{fmt}").read_bytes()

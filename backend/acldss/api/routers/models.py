@@ -7,6 +7,7 @@ from functools import lru_cache
 from fastapi import APIRouter, HTTPException, Response
 from sqlalchemy import select
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from ...db.models import KneeModelRow, Patient, Role, User
 from ...knee.model import load_model
@@ -39,7 +40,7 @@ def _visible(session: Session, user: User):
 
 @router.get("", response_model=Page[ModelOut])
 async def list_models(user: CurrentUser, session: SessionDep):
-    generic = generic_hash()
+    generic = await run_in_threadpool(generic_hash)  # a compile the first time: off the event loop
     items = [ModelOut(content_hash=generic, kind="generic", patient_id=None, url=f"/api/v1/models/{generic}")]
     for row in session.scalars(_visible(session, user).order_by(KneeModelRow.id)).all():
         items.append(ModelOut(content_hash=row.content_hash, kind=row.kind, patient_id=row.patient_id,
@@ -50,7 +51,7 @@ async def list_models(user: CurrentUser, session: SessionDep):
 
 @router.get("/{content_hash}", response_class=Response, responses={**FILE_RESPONSE, **errors(404)})
 async def download_model(content_hash: str, user: CurrentUser, session: SessionDep):
-    if content_hash == generic_hash():
+    if content_hash == await run_in_threadpool(generic_hash):
         return Response(DEFAULT_MODEL.read_text(), media_type=TOML)
     row = session.scalar(_visible(session, user).where(KneeModelRow.content_hash == content_hash).limit(1))
     if row is None:

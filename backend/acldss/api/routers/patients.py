@@ -11,9 +11,10 @@ from sqlalchemy.orm import Session
 
 from ...calibration import CalibrationSummary
 from ...calibration.inputs import Examination, ExamTest, LachmanTest, MriLengths, PatientIn
+from ...config import settings
 from ...db.models import ExamTestRow, Job, JobKind, JobStatus, KneeModelRow, MriRow, Patient, Role, User
 from ...jobs import state
-from ...jobs.queue import enqueue
+from ...jobs.queue import dispatch_soon
 from ...knee.schema import DEFAULT_MODEL
 from ...planning.result import PlanResult
 from ...protocols.stress import TESTS
@@ -198,14 +199,28 @@ async def read_mri(patient_id: int, user: CurrentUser, session: SessionDep):
     return MriLengths() if row is None else MriLengths(**{k: getattr(row, k) for k in MriLengths.model_fields})
 
 
+def within_quota(session, user, count: int) -> None:
+    """429 when ``count`` more jobs would take the user past ``ACLDSS_USER_MAX_JOBS``."""
+    limit = settings().user_max_jobs
+    active = state.active_jobs(session, user.id)
+    if active + count > limit:
+        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
+                            f"you have {active} jobs queued or running and may have {limit}: wait for some to "
+                            "finish, or cancel some", headers={"Retry-After": "30"})
+
+
 def _start(session, user, kind, patient_id, inputs, key, response) -> JobCreated:
-    job, created = state.create(session, kind, user.id, patient_id, inputs, key)
+    job = state.replayed(session, user.id, key)
+    created = job is None
+    if created:
+        within_quota(session, user, 1)
+        job = state.create(session, kind, user.id, patient_id, inputs, key)
     session.flush()
     # a replay (the same Idempotency-Key) creates nothing: it reads the job made before
     audit(session, user, "create" if created else "read", f"{kind}_job", job.id, patient_id)
-    session.commit()  # the row exists before a worker can look for it
+    session.commit()  # the job and its outbox mark in one transaction: from here it cannot be lost
     if created:
-        enqueue(job.id)
+        dispatch_soon()
     url = f"/api/v1/jobs/{job.id}"
     response.headers["Location"] = url
     response.status_code = status.HTTP_202_ACCEPTED
@@ -236,7 +251,7 @@ def _unprocessable(field: str, message: str) -> HTTPException:
                          [{"loc": ["body", field], "msg": message, "type": "value_error"}])
 
 
-@router.post("/{patient_id}/calibrations", response_model=JobCreated, status_code=202, responses=errors(404))
+@router.post("/{patient_id}/calibrations", response_model=JobCreated, status_code=202, responses=errors(404, 429))
 async def start_calibration(patient_id: int, response: Response, user: CurrentUser, session: SessionDep,
                             body: CalibrationRequest | None = None, idempotency_key: IdempotencyKey = None):
     patient = owned_patient(session, user, patient_id)
@@ -301,7 +316,7 @@ def _calibrated_models(session, patient_id, job_id) -> dict[str, KneeModelRow]:
     return {r.kind: r for r in rows}
 
 
-@router.post("/{patient_id}/plans", response_model=JobCreated, status_code=202, responses=errors(404))
+@router.post("/{patient_id}/plans", response_model=JobCreated, status_code=202, responses=errors(404, 429))
 async def start_plan(patient_id: int, response: Response, user: CurrentUser, session: SessionDep,
                      body: PlanRequest | None = None, idempotency_key: IdempotencyKey = None):
     owned_patient(session, user, patient_id)
@@ -324,7 +339,7 @@ async def read_plan(patient_id: int, job_id: str, user: CurrentUser, session: Se
     return _result(session, patient_id, JobKind.PLAN, job_id)
 
 
-@router.post("/{patient_id}/simulations", response_model=JobCreated, status_code=202, responses=errors(404))
+@router.post("/{patient_id}/simulations", response_model=JobCreated, status_code=202, responses=errors(404, 429))
 async def start_lachman(patient_id: int, response: Response, user: CurrentUser, session: SessionDep,
                         body: LachmanRequest | None = None, idempotency_key: IdempotencyKey = None):
     """A simulated Lachman test on the patient's calibrated knee (or its twin, or the generic knee)."""

@@ -3,7 +3,6 @@ patients, each patient a job on the queue."""
 
 from __future__ import annotations
 
-import base64
 import csv
 import io
 import uuid
@@ -12,12 +11,13 @@ from datetime import date
 from fastapi import APIRouter, HTTPException, Response, status
 from sqlalchemy import select
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from ...calibration import CalibrationSummary
 from ...calibration.inputs import PatientIn
-from ...db.models import Job, JobKind, JobStatus, Result, Role, User
+from ...db.models import Artefact, Job, JobKind, JobStatus, Result, Role, User
 from ...jobs import state
-from ...jobs.queue import enqueue
+from ...jobs.queue import dispatch_soon
 from ...jobs.run import examination_of
 from ...planning.result import PlanResult
 from ...reports.batch import SUMMARY_COLUMNS, ReportJobResult, ReportRow
@@ -26,7 +26,7 @@ from ...reports.render import MEDIA_TYPES, render
 from ..deps import CurrentUser, SessionDep, audit, owned_patient
 from ..results import stored_data
 from ..schemas import BatchOut, BatchRowOut, JobCreated, ReportBatchRequest, errors
-from .patients import latest_finished
+from .patients import latest_finished, within_quota
 
 router = APIRouter(tags=["reports"])
 BINARY = {"schema": {"type": "string", "format": "binary"}}
@@ -57,27 +57,28 @@ async def patient_report(patient_id: int, fmt: str, user: CurrentUser, session: 
     exam = examination_of(calibration_job.inputs)
     content = report_content(p.code, patient, exam.tests, exam.mri, calibration, planned, date.today().isoformat())
     audit(session, user, "read", "report", fmt, patient_id)
-    return Response(render(content, fmt), media_type=MEDIA_TYPES[fmt],
+    data = await run_in_threadpool(render, content, fmt)  # seconds of matplotlib: off the event loop
+    return Response(data, media_type=MEDIA_TYPES[fmt],
                     headers={"Content-Disposition": f'attachment; filename="acldss-{p.code}.{fmt}"'})
 
 
-@router.post("/api/v1/reports/batch", response_model=JobCreated, status_code=202)
+@router.post("/api/v1/reports/batch", response_model=JobCreated, status_code=202, responses=errors(429))
 async def start_batch(body: ReportBatchRequest, response: Response, user: CurrentUser,
                       session: SessionDep):
     batch_id = uuid.uuid4().hex
     today = date.today().isoformat()
+    within_quota(session, user, len(body.patients))
     jobs = []
     options = body.options.model_dump(mode="json")
     for record in body.patients:
         inputs = {"record": record.model_dump(mode="json", by_alias=True), "starts": body.starts,
                   "options": options, "report_date": today}
-        job, _ = state.create(session, JobKind.REPORT, user.id, None, inputs)
+        job = state.create(session, JobKind.REPORT, user.id, None, inputs)
         job.batch_id = batch_id
         jobs.append(job)
     audit(session, user, "create", "report_batch", batch_id)
-    session.commit()
-    for job in jobs:
-        enqueue(job.id)
+    session.commit()  # every job with its outbox mark: the dispatcher sends them a few at a time
+    dispatch_soon()
     url = f"/api/v1/reports/batch/{batch_id}"
     response.headers["Location"] = url
     return JobCreated(job_id=batch_id, status_url=url)
@@ -128,8 +129,8 @@ async def batch_file(batch_id: str, job_id: str, fmt: str, user: CurrentUser,
                      session: SessionDep):
     if fmt not in MEDIA_TYPES or job_id not in {j.id for j in _batch(session, user, batch_id)}:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "no such report")
-    data = session.scalar(select(Result.data).where(Result.job_id == job_id))
-    if not data or fmt not in data["files"]:
+    artefact = session.scalar(select(Artefact).where(Artefact.job_id == job_id, Artefact.name == fmt))
+    if artefact is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "this patient's report was not made; see the summary")
     audit(session, user, "read", "batch_report", job_id)
-    return Response(base64.b64decode(data["files"][fmt]), media_type=MEDIA_TYPES[fmt])
+    return Response(artefact.content, media_type=artefact.media_type)
