@@ -80,6 +80,7 @@ def test_every_route_writes_its_audit_row(service):
     walk.call(doctor, "GET", p + "/calibrations/{job_id}", f"{at}/calibrations/{calibration['id']}")
     walk.call(doctor, "GET", p + "/plans", at + "/plans")
     walk.call(doctor, "GET", p + "/plans/{job_id}", f"{at}/plans/{plan['id']}")
+    walk.call(doctor, "GET", p + "/plans/{job_id}/footprint-map", f"{at}/plans/{plan['id']}/footprint-map")
     walk.call(doctor, "POST", p + "/plans/{job_id}/what-if", f"{at}/plans/{plan['id']}/what-if",
               json={"tibial_offset_mm": [0, 0]})
     walk.call(doctor, "POST", p + "/plans/{job_id}/viewer", f"{at}/plans/{plan['id']}/viewer", expect=201)

@@ -177,25 +177,29 @@ def test_a_job_past_its_time_limit_fails_saying_so(tmp_path):
 
 def test_one_users_big_batch_does_not_starve_anothers_job(tmp_path):
     """200 simulations of one user queued before another user's one: with two places on the
-    queue, the other user's job takes the next free place and finishes while nearly all of
-    the 200 still wait."""
+    queue, the other user's job waits only for the jobs already on the queue and the one
+    running (three), not for the 200, and finishes while most of them still wait."""
     svc = Service(environment(tmp_path, "sqlite", ACLDSS_DISPATCH_AHEAD="2"), free_port())
     svc.serve(workers=1)
     try:
         busy, pid = setup_patient(svc)
-        generic = {"model": "generic", "forces_n": [0, 67, 134]}
-        batch = [busy.post(f"/api/v1/patients/{pid}/simulations", json=generic).json()["job_id"] for _ in range(200)]
         other = svc.user("dr-other", "clinician")
         other_pid = other.post("/api/v1/patients", json={**PATIENT, "code": "OTHER"}).json()["id"]
+        generic = {"model": "generic", "forces_n": [10.0 * k for k in range(20)]}  # 20 levels: ~0.1 s a job
+        batch = [busy.post(f"/api/v1/patients/{pid}/simulations", json=generic).json()["job_id"] for _ in range(200)]
         single = wait_for(other, other.post(f"/api/v1/patients/{other_pid}/simulations",
                                             json=generic).json()["status_url"])
         assert single["status"] == "succeeded"
         engine = database(svc)
         with engine.connect() as connection:
-            waiting = connection.scalar(select(func.count()).select_from(Job).where(
-                Job.id.in_(batch), Job.status == "queued"))
+            created, finished = connection.execute(select(Job.created_at, Job.finished_at)
+                                                   .where(Job.id == single["id"])).one()
+            batch_done = [row.finished_at for row in connection.execute(
+                select(Job.finished_at).where(Job.id.in_(batch), Job.finished_at.is_not(None)))]
         engine.dispose()
-        assert waiting >= 150, waiting
+        overtaken_by = sum(created < t <= finished for t in batch_done)
+        assert overtaken_by <= 3, overtaken_by  # two waiting on the queue and one running
+        assert sum(t <= finished for t in batch_done) < 100  # most of the 200 were still waiting
     finally:
         svc.stop()
 

@@ -154,6 +154,52 @@ def test_from_log_in_to_plan_result(service, page):
     assert page.evaluate('sessionStorage.getItem("token")')  # which the app holds
 
 
+def post(page, path, body):
+    return page.evaluate("""async ([path, body]) => {
+        const r = await fetch(path, {method: "POST", body: JSON.stringify(body), headers: {
+            Authorization: `Bearer ${sessionStorage.getItem("token")}`, "Content-Type": "application/json"}});
+        return await r.json(); }""", [path, body])
+
+
+def test_dragging_the_tibial_tunnel_answers_with_its_candidate(service, page):
+    """On the plan's footprint map the surgeon drags the tunnel; the numbers under the map
+    become those of the new position, the same as the REST what-if gives for it, and the
+    candidate joins the ranking."""
+    patients = api(page, "/api/v1/patients?code=WEB-001")["items"]
+    pid = patients[0]["id"]
+    page.goto(f"{service.url}/#/patients/{pid}")
+    page.wait_for_selector("#footprint-map #whatif-tunnel", timeout=60_000)
+    plan_job = api(page, f"/api/v1/patients/{pid}/plans")["items"][0]
+    plan = api(page, plan_job["result_url"])
+    best = plan["candidates"][0]
+    page.query_selector("#footprint-map").scroll_into_view_if_needed()  # the mouse acts in the viewport
+    box = page.query_selector("#whatif-tunnel").bounding_box()
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    for step in range(1, 11):  # a drag, not a jump: ten positions sent, the newest answered
+        page.mouse.move(x + 4 * step, y - 3 * step)
+    page.mouse.up()
+    until(page, "document.getElementById('whatif-numbers').textContent.startsWith('[')", timeout_s=60)
+    until(page, "!document.getElementById('whatif-add').disabled", timeout_s=60)
+    text = page.text_content("#whatif-numbers")
+    anterior, lateral = (float(v) for v in text[1:text.index("]")].split(","))
+    assert anterior > best["tibial_offset_mm"][0] and lateral > best["tibial_offset_mm"][1]  # up and to the right
+    tension = {"pretension_n": best["pretension_n"], "fixation_flexion_deg": best["fixation_flexion_deg"]}
+    rest = post(page, f"/api/v1/patients/{pid}/plans/{plan_job['job_id']}/what-if",
+                {"bundles": best["kind"], "tibial_offset_mm": [anterior, lateral], "graft": best["graft"],
+                 "femoral_offset_mm": best["femoral_offset_mm"], "tension": tension})
+    assert f"strain error {rest['ranking_error']:.2f}," in text
+    assert f"134 N {rest['lachman']['difference_from_intact_mm']:.1f} mm vs intact" in text
+    strain = plot_data(page, "strain-plot")
+    assert strain[1]["y"] == pytest.approx(rest["curves"]["strain"]["graft_AM"])  # the dragged candidate's curve
+    shot(page, "what-if-drag")
+    page.click("#whatif-add")
+    page.wait_for_selector("#ranking-table tbody tr[data-id$='(what-if)']")
+    assert len(page.query_selector_all("#ranking-table tbody tr")) == len(plan["candidates"]) + 1
+    assert not page.csp_violations
+
+
 def test_patient_search_by_code(service, page):
     page.goto(f"{service.url}/#/patients")
     page.wait_for_selector("#patient-table")

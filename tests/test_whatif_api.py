@@ -1,7 +1,9 @@
 """What-if over HTTP against a started server: a grid position asked again gives the plan's
 own numbers; a position off the grid is scored the same way; bad input names its field;
-another clinician's plan stays invisible."""
+another clinician's plan stays invisible; the websocket for dragging answers the newest
+position; the footprint map is the plan's knee."""
 
+import json
 import os
 import signal
 from pathlib import Path
@@ -11,6 +13,8 @@ from acldss.knee.model import compile_model
 from acldss.knee.schema import loads_spec
 from acldss.planning.explore import Position, what_if
 from service import Service, environment, free_port, planned_patient, wait_for
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
 
 PATIENT = {"code": "WHATIF-1", "birth_year": 1990, "sex": "male", "height_m": 1.80, "mass_kg": 80.0,
            "injured_side": "right"}
@@ -64,6 +68,56 @@ def test_bad_positions_and_other_clinicians(service, planned):
                        ).status_code == 404
     other = service.user("dr-other", "clinician")
     assert other.post(url, json={"tibial_offset_mm": [0, 0]}).status_code == 404
+
+
+def live(service, pid, plan_id):
+    return connect(f"ws://127.0.0.1:{service.port}/api/v1/patients/{pid}/plans/{plan_id}/what-if/live")
+
+
+def test_a_dragged_tunnel_over_the_websocket_answers_the_newest_position(service, planned):
+    """Five positions sent at once, as a drag sends them: the first is simulated, the four
+    that arrive meanwhile replace each other, so the next answer is the fifth's, which is
+    what the REST what-if gives for it."""
+    doctor, pid, plan_id, _ = planned
+    token = doctor.headers["Authorization"].split()[1]
+    with live(service, pid, plan_id) as socket:
+        socket.send(json.dumps({"token": token}))
+        for seq in range(1, 6):
+            socket.send(json.dumps({"seq": seq, "position": {"tibial_offset_mm": [0.5 * seq, 0.0]}}))
+        answers = []
+        while not answers or answers[-1]["seq"] != 5:
+            answers.append(json.loads(socket.recv(timeout=120)))
+        assert len(answers) < 5 and [a["seq"] for a in answers] == sorted(a["seq"] for a in answers)
+        rest = doctor.post(f"/api/v1/patients/{pid}/plans/{plan_id}/what-if",
+                           json={"tibial_offset_mm": [2.5, 0.0]}, timeout=120).json()
+        assert answers[-1]["candidate"]["strain_error"] == pytest.approx(rest["strain_error"], abs=1e-12)
+        socket.send(json.dumps({"seq": 6, "position": {"tibial_offset_mm": [1.0]}}))
+        refused = json.loads(socket.recv(timeout=60))
+        assert refused["seq"] == 6 and "tibial_offset_mm" in refused["error"]
+
+
+def test_the_websocket_wants_the_owners_token_first(service, planned):
+    _, pid, plan_id, _ = planned
+    other = service.user("dr-live-other", "clinician")
+    for first in ({"token": "not-a-token"}, {"token": other.headers["Authorization"].split()[1]}, {"seq": 1}):
+        with live(service, pid, plan_id) as socket:
+            socket.send(json.dumps(first))
+            with pytest.raises(ConnectionClosed) as closed:
+                socket.recv(timeout=30)
+            assert closed.value.rcvd.code == 1008
+
+
+def test_the_footprint_map_is_the_plans_knee(planned):
+    doctor, pid, plan_id, plan = planned
+    drawn = doctor.get(f"/api/v1/patients/{pid}/plans/{plan_id}/footprint-map").json()
+    intact = loads_spec(plan["knees"]["intact"])
+    acl = {b.name: b.tibia_mm for b in intact.ligaments}
+    assert drawn["native_mm"]["aACL"] == [0.0, 0.0]
+    assert drawn["native_mm"]["pACL"] == pytest.approx([acl["pACL"][0] - acl["aACL"][0],
+                                                        acl["pACL"][2] - acl["aACL"][2]], abs=0.01)  # a right knee
+    assert {c["name"] for c in drawn["compartments"]} == {"medial", "lateral"}
+    medial = next(c for c in drawn["compartments"] if c["name"] == "medial")
+    assert medial["center_mm"][1] < 0  # medial of the footprint
 
 
 def test_a_plan_under_uncertainty_through_the_api(planned):

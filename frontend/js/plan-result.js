@@ -1,9 +1,11 @@
 // A plan's result: the sortable ranking of the candidates and, for the one selected, its strain
-// and Lachman curves against the intact knee and the Table 3.4 heat map; the report and the 3D viewer.
+// and Lachman curves against the intact knee and the Table 3.4 heat map; the footprint map to
+// drag a tunnel on (what-if); the report and the 3D viewer.
 
 import { token } from "./api.js";
 import { LIGAMENTS } from "./constants.js";
 import { h } from "./dom.js";
+import { footprintSection, tunnelPct } from "./footprint.js";
 import { viewerButton } from "./viewer.js";
 
 export function showPlan(result, id, p, jobId) {
@@ -19,7 +21,8 @@ export function showPlan(result, id, p, jobId) {
   const sure = p.uncertainty ? [["p_best", "P(best)", (c) => -c.p_best], ["range", "Rank, 90 % of knees", (c) => c.rank_interval[1]]] : [];
   const columns = [["rank", "Rank", (c) => c.rank], ["id", "Candidate", (c) => c.id], ...sure, ["error", "Strain error", (c) => c.ranking_error],
     ["lax", "134 N vs intact (mm)", (c) => c.lachman.difference_from_intact_mm], ["ikdc", "IKDC", (c) => c.lachman.ikdc_grade],
-    ["gait", "Gait peak graft strain", (c) => c.activities.gait.peak_graft_strain], ["pareto", "Pareto", (c) => (c.pareto ? 0 : 1)], ["kept", "Native bundle kept", kept]];
+    ["gait", "Gait peak graft strain", (c) => c.activities.gait.peak_graft_strain], ["pareto", "Pareto", (c) => (c.pareto ? 0 : 1)], ["kept", "Native bundle kept", kept],
+    ["tunnel", "Tibial tunnel (% AP, % ML)", (c) => (c.tibial_position_pct ? c.tibial_position_pct.anterior_posterior : 0)]];
   function drawTable() {
     const rows = [...p.candidates].sort((a, b) => { const f = columns.find((c) => c[0] === sortKey)[2]; const x = f(a), y = f(b); return (x < y ? -1 : x > y ? 1 : 0) * (ascending ? 1 : -1); });
     table.replaceChildren(h("thead", {}, h("tr", {}, columns.map(([key, label]) => h("th", { "aria-sort": key === sortKey ? (ascending ? "ascending" : "descending") : "none" },
@@ -28,7 +31,7 @@ export function showPlan(result, id, p, jobId) {
         onclick: () => choose(c), onkeydown: (e) => { if (e.key === "Enter") choose(c); } },
         h("td", {}, c.rank), h("td", {}, c.id), p.uncertainty ? [h("td", {}, probabilityBar(c.p_best)), h("td", {}, rankRange(c.rank_interval, p.candidates.length))] : [],
         h("td", {}, c.ranking_error.toFixed(2)), h("td", {}, c.lachman.difference_from_intact_mm.toFixed(1)),
-        h("td", {}, c.lachman.ikdc_grade), h("td", {}, `${(c.activities.gait.peak_graft_strain * 100).toFixed(1)} %`), h("td", {}, c.pareto ? "yes" : ""), h("td", {}, kept(c))))));
+        h("td", {}, c.lachman.ikdc_grade), h("td", {}, `${(c.activities.gait.peak_graft_strain * 100).toFixed(1)} %`), h("td", {}, c.pareto ? "yes" : ""), h("td", {}, kept(c)), h("td", { class: "tunnel-pct" }, tunnelPct(c))))));
   }
   function drawHeat() {
     const kind = (c) => c.kind || (c.bundles === 1 ? "single" : "double");
@@ -54,7 +57,16 @@ export function showPlan(result, id, p, jobId) {
       { margin: { t: 20 }, xaxis: { title: "anterior translation (mm)" }, yaxis: { title: "force (N)" } }, { responsive: true });
     why.textContent = selected.why;
   }
-  function choose(c) { selected = c; drawTable(); drawHeat(); drawCurves(); }
+  function choose(c) { selected = c; drawTable(); drawHeat(); drawCurves(); if (map) map.follow(c); }
+  function rerank() {
+    // the plan's order: by ranking error, what-ifs added among the grid's candidates
+    [...p.candidates].sort((a, b) => a.ranking_error - b.ranking_error).forEach((c, i) => { c.rank = i + 1; });
+  }
+  const map = footprintSection(id, jobId, p, {
+    start: selected,
+    show: (c) => { const keep = selected; selected = c; drawCurves(); selected = keep; why.textContent = `What-if: ${c.id}.`; },
+    add: (c) => { const added = { ...c, id: `${c.id} (what-if)`, why: `What-if added by hand. ${c.why}` }; p.candidates.push(added); rerank(); choose(added); },
+  });
   const report = h("button", { type: "button", class: "secondary", id: "download-report" }, "Download the report (PDF)");
   report.addEventListener("click", async () => {
     const response = await fetch(`/api/v1/patients/${id}/report.pdf`, { headers: { Authorization: `Bearer ${token()}` } });
@@ -64,7 +76,7 @@ export function showPlan(result, id, p, jobId) {
   });
   const sureness = p.uncertainty ? h("p", { id: "uncertainty-summary", class: p.uncertainty.clearly_best ? "help" : "warning" }, p.uncertainty.summary) : "";
   result.replaceChildren(h("h2", {}, "Ranking"), sureness, h("p", { class: "help" }, "Click a row to see it; click a heading to sort."), table, why,
-    h("div", { class: "grid-2" }, strain, lachman), heat, h("div", { class: "row" }, h("div", {}, viewerButton(id, jobId, viewerBox)), h("div", {}, report)), viewerBox);
+    h("div", { class: "grid-2" }, strain, lachman), map.section, heat, h("div", { class: "row" }, h("div", {}, viewerButton(id, jobId, viewerBox)), h("div", {}, report)), viewerBox);
   choose(selected);
 }
 

@@ -18,7 +18,7 @@ from ..knee.equilibrium import ConvergenceError
 from ..knee.forces import bundle_states
 from ..knee.model import KneeModel, acl_deficient
 from ..knee.names import ACL
-from ..knee.schema import dumps_spec
+from ..knee.schema import KneeSpec, dumps_spec
 from ..parallel import run_all
 from ..protocols.flexion import flexion_poses
 from ..protocols.lachman import DEFAULT_FORCES_N, MAX_MANUAL_FORCE_N, lachman
@@ -26,6 +26,7 @@ from ..protocols.readout import coordinates_clinical
 from .activities import MAX_FLEXION_DEG
 from .cache import ResultCache
 from .candidates import Candidate, PlanOptions, Pretension
+from .conventions import tunnel_pct
 from .graft import GRAFT_NAMES, KEPT_NATIVE, reconstructed
 from .result import (
     Assessment,
@@ -96,10 +97,11 @@ def _tension_fields(candidate: Candidate) -> dict:
     return {"resting_length_change_pct": tension.resting_length_change_pct}
 
 
-def _ranked(candidates: list[Candidate], results: list[Curves], reference: Curves) -> tuple[list[CandidateResult],
-                                                                                          list[str]]:
+def _ranked(candidates: list[Candidate], results: list[Curves], reference: Curves,
+            spec: KneeSpec) -> tuple[list[CandidateResult], list[str]]:
     """Every simulated candidate assessed, ranked by strain error over the columns all of
-    them have, marked on the Pareto front and explained in a sentence."""
+    them have, marked on the Pareto front and explained in a sentence; its tunnel placed
+    on ``spec``'s plateau in surgeons' percentages."""
     assessed = [_assess(curves, reference, list(GRAFT_NAMES[c.bundles])) for c, curves in zip(candidates, results,
                                                                                                 strict=True)]
     common = [name for name in reference.strain if all(a.strain_error[name] is not None for a in assessed)]
@@ -115,7 +117,8 @@ def _ranked(candidates: list[Candidate], results: list[Curves], reference: Curve
         entries.append(CandidateResult(
             **dict(a), id=c.id, kind=c.bundles, bundles=len(GRAFT_NAMES[c.bundles]),
             kept_native=list(KEPT_NATIVE[c.bundles]), tibial_offset_mm=c.tibial_offset_mm,
-            femoral_offset_mm=c.femoral_offset_mm, graft=c.graft, stiffness_n_per_mm=c.stiffness_n_per_mm,
+            tibial_position_pct=tunnel_pct(spec, c.tibial_offset_mm), femoral_offset_mm=c.femoral_offset_mm,
+            graft=c.graft, stiffness_n_per_mm=c.stiffness_n_per_mm,
             **_tension_fields(c), ranking_error=errors[i], rank=rank, pareto=on_front,
             why=why(rank, errors[i], errors[order[0]], a, reference.lachman.at(MAX_MANUAL_FORCE_N), common),
             curves=results[i]))
@@ -127,7 +130,7 @@ def plan(injured: KneeModel, intact: KneeModel, options: PlanOptions | None = No
     """Every candidate of ``options`` on ``injured`` (the patient's ACL-deficient knee),
     judged against ``intact`` (its twin with a native ACL)."""
     started = time.perf_counter()
-    options = options or PlanOptions()
+    options = (options or PlanOptions()).on(intact.spec)
     flexion = options.lachman_flexion_deg
     candidates = options.candidates()
     cache_dir = str(cache.directory) if cache is not None else None
@@ -138,7 +141,7 @@ def plan(injured: KneeModel, intact: KneeModel, options: PlanOptions | None = No
     simulated = [(c, r) for c, r in zip(candidates, results, strict=True) if not isinstance(r, str)]
     if not simulated:
         raise ConvergenceError("no candidate could be simulated: " + "; ".join(f.error for f in failed[:3]))
-    entries, common = _ranked([c for c, _ in simulated], [r for _, r in simulated], reference)
+    entries, common = _ranked([c for c, _ in simulated], [r for _, r in simulated], reference, intact.spec)
     injured_entry = _assess(deficient, reference, [], missing_as_zero=True)
     injured_entry.strain_error["total"] = sum(v for v in injured_entry.strain_error.values() if v is not None)
     return PlanResult(

@@ -17,6 +17,7 @@ from typing import Annotated, Literal
 from pydantic import ConfigDict, Field, model_validator
 
 from ..knee.schema import ClosedModel
+from .conventions import offset_of_pct
 
 # Graft stiffness, N/mm.  The first two as reference-data.md section 6 lists them
 # ("widely cited; verify before use"; e.g. Noyes et al. 1984 for the patellar tendon,
@@ -70,6 +71,8 @@ def octagon_offsets(apothem_mm: float = OCTAGON_APOTHEM_MM) -> list[list[float]]
 
 
 Kind = Literal["single", "double", "am_augmentation"]
+Percent = Annotated[float, Field(ge=0.0, le=100.0)]
+PositionPct = Annotated[list[Percent], Field(min_length=2, max_length=2)]
 ID_PREFIX = {"single": "sb", "double": "db", "am_augmentation": "am"}
 
 
@@ -83,6 +86,10 @@ class PlanOptions(FiniteModel):
     tibial_offsets_mm: list[Offset2] = Field(default_factory=octagon_offsets, min_length=1,
                                              max_length=MAX_CANDIDATES,
                                              description="[anterior, lateral] from the native footprint")
+    tibial_positions_pct: list[PositionPct] | None = Field(
+        default=None, min_length=1, max_length=MAX_CANDIDATES,
+        description="instead of tibial_offsets_mm: [% of the plateau's depth from its anterior edge, % of its width "
+                    "from its medial edge] (planning.conventions), placed on the patient's own plateau")
     femoral_offsets_mm: list[Offset3] = Field(default_factory=lambda: [[0.0, 0.0, 0.0]], min_length=1,
                                               max_length=MAX_CANDIDATES,
                                               description="[anterior, superior, lateral], femoral frame")
@@ -101,6 +108,12 @@ class PlanOptions(FiniteModel):
         return self
 
     @model_validator(mode="after")
+    def _one_way_to_place(self):
+        if self.tibial_positions_pct is not None and "tibial_offsets_mm" in self.model_fields_set:
+            raise ValueError("tibial_positions_pct: give tibial_offsets_mm or tibial_positions_pct, not both")
+        return self
+
+    @model_validator(mode="after")
     def _bounded(self):
         if (count := self.count()) > MAX_CANDIDATES:
             raise ValueError(f"the options expand to {count} candidates (bundles x tibial_offsets_mm x "
@@ -109,8 +122,18 @@ class PlanOptions(FiniteModel):
 
     def count(self) -> int:
         """How many candidates the options expand to, without making them."""
-        return math.prod(len(choices) for choices in (self.bundles, self.tibial_offsets_mm, self.femoral_offsets_mm,
-                                                     self.tensions, self.grafts))
+        tibial = self.tibial_positions_pct if self.tibial_positions_pct is not None else self.tibial_offsets_mm
+        return math.prod(len(choices) for choices in (self.bundles, tibial, self.femoral_offsets_mm, self.tensions,
+                                                     self.grafts))
+
+    def on(self, spec) -> PlanOptions:
+        """The options with percentage positions placed on ``spec``'s plateau as offsets
+        (what was simulated; each candidate carries its percentages); unchanged without."""
+        if self.tibial_positions_pct is None:
+            return self
+        return self.model_copy(update={"tibial_offsets_mm": [offset_of_pct(spec, ap, ml)
+                                                             for ap, ml in self.tibial_positions_pct],
+                                       "tibial_positions_pct": None})
 
     def candidates(self) -> list[Candidate]:
         out = []

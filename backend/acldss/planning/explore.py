@@ -110,7 +110,7 @@ def what_if(injured: KneeModel, intact: KneeModel, candidates: list[Candidate], 
     done = [(c, r, t) for c, (r, t) in zip(candidates, runs, strict=True) if not isinstance(r, str)]
     entries = []
     if done:
-        ranked, _ = _ranked([c for c, _, _ in done], [r for _, r, _ in done], reference)
+        ranked, _ = _ranked([c for c, _, _ in done], [r for _, r, _ in done], reference, intact.spec)
         seconds = {c.id: t for c, _, t in done}
         entries = [WhatIfCandidate(**dict(e), elapsed_s=seconds[e.id]) for e in ranked]
     return WhatIf(candidates=entries, failed=failed, elapsed_s=time.perf_counter() - started)

@@ -65,6 +65,9 @@ class CandidateResult(Assessment):
     bundles: int
     kept_native: list[str]
     tibial_offset_mm: Offset2
+    # the tunnel on the plateau: % of its depth from the anterior edge, of its width from the
+    # medial edge (planning.conventions); absent in plans stored before it
+    tibial_position_pct: dict[str, float] | None = None
     femoral_offset_mm: Offset3
     graft: str
     stiffness_n_per_mm: float

@@ -36,6 +36,7 @@ class TopCandidate(BaseModel):
     ikdc_grade: str
     gait_peak_graft_strain: float
     why: str
+    tibial_position_pct: dict[str, float] | None = None  # absent in plans stored before it
     p_best: float | None = None  # planned under the calibration's uncertainty only
     rank_interval: list[int] | None = None
 
@@ -100,7 +101,7 @@ def report_content(code: str, patient: Patient, tests: list[ExamTest], mri: MriL
     return ReportContent(
         code=code, date=report_date, inputs=inputs, calibration=FitSummary(**dict(calibration)),
         reference=reference.lachman, recommended=best.id,
-        top=[TopCandidate(rank=c.rank, id=c.id, strain_error=c.ranking_error,
+        top=[TopCandidate(rank=c.rank, id=c.id, strain_error=c.ranking_error, tibial_position_pct=c.tibial_position_pct,
                           difference_from_intact_mm=c.lachman.difference_from_intact_mm, ikdc_grade=c.lachman.ikdc_grade,
                           gait_peak_graft_strain=c.activities["gait"].peak_graft_strain, why=c.why,
                           p_best=c.p_best, rank_interval=c.rank_interval)

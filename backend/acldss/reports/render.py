@@ -74,7 +74,7 @@ def _tables(c: ReportContent) -> dict[str, tuple[str, list[str], list[list]]]:
     parameters = [[b, f"{p.stiffness_n:.0f}{' *' if f'{b}.stiffness_n' in flagged else ''}",
                    f"{p.reference_strain:.3f}{' *' if f'{b}.reference_strain' in flagged else ''}"]
                   for b, p in c.calibration.parameters.items()]
-    top = [[t.rank, t.id, f"{t.strain_error:.2f}", f"{t.difference_from_intact_mm:+.1f}", t.ikdc_grade,
+    top = [[t.rank, t.id, _tunnel(t), f"{t.strain_error:.2f}", f"{t.difference_from_intact_mm:+.1f}", t.ikdc_grade,
             f"{t.gait_peak_graft_strain * 100:.1f} %"] + (_sureness(t) if c.uncertainty else []) for t in c.top]
     grid = [[f"[{r.tibial_offset_mm[0]:+.1f}, {r.tibial_offset_mm[1]:+.1f}]"] +
             ["—" if r.errors[k] is None else f"{r.errors[k]:.2f}" for k in COLUMNS] for r in c.table_3_4.rows]
@@ -82,13 +82,20 @@ def _tables(c: ReportContent) -> dict[str, tuple[str, list[str], list[list]]]:
         "parameters": ("Fitted parameters (* not identifiable from the test: read nothing into it)",
                        ["bundle", "stiffness (N/strain)", "reference strain"], parameters),
         "top": (f"Top candidates; recommended: {c.recommended}",
-                ["rank", "candidate", "strain error", "134 N vs intact (mm)", "IKDC", "gait peak graft strain"]
+                ["rank", "candidate", "tibial tunnel (% AP, % ML)", "strain error", "134 N vs intact (mm)", "IKDC",
+                 "gait peak graft strain"]
                 + (["P(best)", "rank, 90 % of knees"] if c.uncertainty else []), top),
         "grid": (f"Table 3.4 grid ({c.table_3_4.setting})", ["offset mm"] + COLUMNS, grid),
     }
 
 
 BAR_CELLS = 10
+
+
+def _tunnel(t) -> str:
+    """The tibial tunnel in surgeons' percentages of the plateau (planning.conventions)."""
+    p = t.tibial_position_pct
+    return "—" if p is None else f"{p['anterior_posterior']:.0f} %, {p['medial_lateral']:.0f} %"
 
 
 def _sureness(t) -> list[str]:

@@ -1,0 +1,79 @@
+"""Tibial tunnel positions in surgeons' terms: the tunnel centre as a percentage of the
+plateau's anteroposterior depth from its anterior edge (Stäubli & Rauschning 1994, Knee
+Surg Sports Traumatol Arthrosc 2:138) and of its mediolateral width from its medial edge
+(the grid of Parkinson et al. 2017, Knee Surg Sports Traumatol Arthrosc 25:1568).
+
+The plateau is the model's own articular geometry seen from above: its anterior and
+posterior edges the compartments' farthest extents along the tibia's anterior axis, its
+medial and lateral edges the medial compartment's medial rim and the lateral one's lateral
+rim.  The model has no bony tibia beyond these surfaces, so the percentages are of the
+articular plateau, the same surfaces the knee's contact uses.
+
+A tunnel's centre is the graft's (anteromedial) tibial point: the native aACL attachment
+moved by the candidate's offset (``planning.graft``).  The femoral quadrant method (Bernard
+& Hertel 1997) needs the notch roof (Blumensaat's line), which the model's spherical
+condyles do not have; it is left out, not approximated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..knee.schema import KneeSpec
+
+
+@dataclass(frozen=True)
+class Plateau:
+    """Edges in the tibia frame (mm): anterior and posterior along x, medial and lateral
+    along the knee's lateral direction (z for a right knee, -z for a left)."""
+
+    anterior: float
+    posterior: float
+    medial: float
+    lateral: float
+    lateral_sign: float
+
+    @property
+    def depth_mm(self) -> float:
+        return self.anterior - self.posterior
+
+    @property
+    def width_mm(self) -> float:
+        return self.lateral - self.medial
+
+
+def plateau(spec: KneeSpec) -> Plateau:
+    sign = 1.0 if spec.side == "right" else -1.0
+    parts = {c.name: c for c in spec.contact.compartments}
+    xs = [(c.plateau_center_mm[0] - c.plateau_ap_mm / 2, c.plateau_center_mm[0] + c.plateau_ap_mm / 2)
+          for c in parts.values()]
+    medial, lateral = parts["medial"], parts["lateral"]
+    return Plateau(anterior=max(x[1] for x in xs), posterior=min(x[0] for x in xs),
+                   medial=sign * medial.plateau_center_mm[2] - medial.plateau_ml_mm / 2,
+                   lateral=sign * lateral.plateau_center_mm[2] + lateral.plateau_ml_mm / 2, lateral_sign=sign)
+
+
+def position_pct(spec: KneeSpec, point_mm) -> dict[str, float]:
+    """A tibial point's position: % of the depth from the anterior edge, % of the width
+    from the medial edge."""
+    p = plateau(spec)
+    return {"anterior_posterior": round(100.0 * (p.anterior - point_mm[0]) / p.depth_mm, 1),
+            "medial_lateral": round(100.0 * (p.lateral_sign * point_mm[2] - p.medial) / p.width_mm, 1)}
+
+
+def _origin(spec: KneeSpec):
+    return next(b for b in spec.ligaments if b.name == "aACL").tibia_mm
+
+
+def tunnel_pct(spec: KneeSpec, offset_mm) -> dict[str, float]:
+    """The position of the tunnel at ``offset_mm`` ([anterior, lateral] mm from aACL's point)."""
+    o, sign = _origin(spec), (1.0 if spec.side == "right" else -1.0)
+    return position_pct(spec, [o[0] + offset_mm[0], o[1], o[2] + sign * offset_mm[1]])
+
+
+def offset_of_pct(spec: KneeSpec, anterior_posterior: float, medial_lateral: float) -> list[float]:
+    """The offset ([anterior, lateral] mm) of the tunnel at the given percentages."""
+    p, o = plateau(spec), _origin(spec)
+    x = p.anterior - anterior_posterior / 100.0 * p.depth_mm
+    u = p.medial + medial_lateral / 100.0 * p.width_mm
+    return [round(x - o[0], 3), round(u - p.lateral_sign * o[2], 3)]

@@ -1,0 +1,40 @@
+"""The tibial plateau seen from above, in the coordinates tunnel offsets are given in: mm
+anterior and lateral of the native anteromedial bundle's tibial attachment (a single
+graft's tunnel at offset [0, 0]; a double graft's posterolateral tunnel is the native
+pACL's point moved by the same offset).  What the web app draws a dragged tunnel on."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel
+
+from ..knee.schema import KneeSpec
+from .explore import TIBIAL_RADIUS_MM
+
+
+class Compartment(BaseModel):
+    name: str
+    center_mm: list[float]  # [anterior, lateral] of the plateau's centre
+    ap_mm: float  # its depth
+    ml_mm: float  # its width
+
+
+class FootprintMap(BaseModel):
+    side: str
+    native_mm: dict[str, list[float]]  # the native ACL bundles' tibial attachments
+    compartments: list[Compartment]
+    search_radius_mm: float  # optimise's disc about the origin
+
+
+def footprint_map(spec: KneeSpec) -> FootprintMap:
+    lateral = 1.0 if spec.side == "right" else -1.0  # a left knee's frame is the right one mirrored in z
+    origin = next(b for b in spec.ligaments if b.name == "aACL").tibia_mm
+
+    def at(point) -> list[float]:
+        return [round(point[0] - origin[0], 2), round(lateral * (point[2] - origin[2]), 2)]
+
+    return FootprintMap(
+        side=spec.side,
+        native_mm={b.name: at(b.tibia_mm) for b in spec.ligaments if b.name in ("aACL", "pACL")},
+        compartments=[Compartment(name=c.name, center_mm=at(c.plateau_center_mm), ap_mm=c.plateau_ap_mm,
+                                  ml_mm=c.plateau_ml_mm) for c in spec.contact.compartments],
+        search_radius_mm=round(TIBIAL_RADIUS_MM, 2))

@@ -1,0 +1,107 @@
+// The tibial footprint map of a finished plan: the plateau seen from above (anterior up),
+// the native ACL attachments, the plan's grid of tunnel sites and a tunnel the surgeon drags.
+// Each position is simulated on the plan's knees over a websocket on which the newest
+// position wins; its numbers show under the map, its curves in the plan's plots, and it can
+// be added to the ranking.
+
+import { call, token } from "./api.js";
+import { h } from "./dom.js";
+
+const SVG = "http://www.w3.org/2000/svg";
+const s = (tag, attrs = {}, ...children) => {
+  const el = document.createElementNS(SVG, tag);
+  for (const [k, v] of Object.entries(attrs)) el.setAttribute(k, v);
+  el.append(...children);
+  return el;
+};
+
+// the tibial tunnel as surgeons place it: % of the plateau's depth from its anterior edge, of its
+// width from its medial edge (absent in plans made before the convention)
+export function tunnelPct(c) {
+  const p = c.tibial_position_pct;
+  return p ? `${p.anterior_posterior.toFixed(0)} %, ${p.medial_lateral.toFixed(0)} %` : "";
+}
+
+function positionOf(c, tibial) {
+  const tension = c.pretension_n !== null && c.pretension_n !== undefined
+    ? { pretension_n: c.pretension_n, fixation_flexion_deg: c.fixation_flexion_deg }
+    : { resting_length_change_pct: c.resting_length_change_pct };
+  return { bundles: c.kind, tibial_offset_mm: tibial, femoral_offset_mm: c.femoral_offset_mm, graft: c.graft, tension };
+}
+
+export function footprintSection(id, jobId, plan, { start, show, add }) {
+  const numbers = h("p", { id: "whatif-numbers", "aria-live": "polite" }, "Drag the tunnel to try another position.");
+  const addButton = h("button", { type: "button", class: "secondary", id: "whatif-add", disabled: true }, "Add to the ranking");
+  const svg = s("svg", { id: "footprint-map", role: "img", "aria-label": "tibial plateau seen from above; drag the tunnel" });
+  const section = h("section", { id: "footprint" }, h("h3", {}, "Tibial tunnel: what if it were here?"),
+    h("p", { class: "help" }, "The plateau from above, anterior up; mm from the native anteromedial bundle's attachment. Grey dots: the plan's tunnel sites."),
+    svg, numbers, addButton);
+  let base = start, seq = 0, latest = null, socket = null, pending = null;
+  const tunnel = s("circle", { id: "whatif-tunnel", r: 1.6 });
+
+  function connect() {
+    const scheme = location.protocol === "https:" ? "wss" : "ws";
+    socket = new WebSocket(`${scheme}://${location.host}/api/v1/patients/${id}/plans/${jobId}/what-if/live`);
+    socket.addEventListener("open", () => {
+      socket.send(JSON.stringify({ token: token() }));
+      if (pending) socket.send(JSON.stringify(pending)); // a position dragged before the socket opened
+    });
+    socket.addEventListener("close", (e) => { if (e.code === 1008) numbers.textContent = `What-if unavailable: ${e.reason}`; });
+    socket.addEventListener("message", (e) => {
+      const answer = JSON.parse(e.data);
+      if (answer.seq !== seq) return; // an older position's: the hand has moved on
+      if (answer.error) { numbers.textContent = answer.error; addButton.disabled = true; return; }
+      latest = answer.candidate;
+      const c = latest;
+      numbers.textContent = `[${c.tibial_offset_mm.map((v) => v.toFixed(1)).join(", ")}] mm (${tunnelPct(c)} of the plateau's depth, width): strain error ${c.ranking_error.toFixed(2)}, ` +
+        `134 N ${c.lachman.difference_from_intact_mm.toFixed(1)} mm vs intact (IKDC ${c.lachman.ikdc_grade}), gait peak graft strain ${(c.activities.gait.peak_graft_strain * 100).toFixed(1)} %`;
+      addButton.disabled = false;
+      show(c);
+    });
+  }
+  function moveTo(tibial) {
+    tunnel.setAttribute("cx", tibial[1]);
+    tunnel.setAttribute("cy", -tibial[0]);
+    seq += 1;
+    pending = { seq, position: positionOf(base, tibial) };
+    if (socket && socket.readyState === WebSocket.OPEN) socket.send(JSON.stringify(pending));
+  }
+  function mm(event) {
+    const p = svg.createSVGPoint();
+    p.x = event.clientX; p.y = event.clientY;
+    const q = p.matrixTransform(svg.getScreenCTM().inverse());
+    return [Math.round(-q.y * 10) / 10, Math.round(q.x * 10) / 10];
+  }
+  let dragging = false;
+  svg.addEventListener("pointerdown", (e) => { dragging = true; svg.setPointerCapture(e.pointerId); moveTo(mm(e)); });
+  svg.addEventListener("pointermove", (e) => { if (dragging) moveTo(mm(e)); });
+  svg.addEventListener("pointerup", () => { dragging = false; });
+  addButton.addEventListener("click", () => { if (latest) add(latest); addButton.disabled = true; });
+
+  (async () => {
+    const map = (await call("GET", `/api/v1/patients/${id}/plans/${jobId}/footprint-map`)).data;
+    if (!map) { numbers.textContent = "The map could not be loaded."; return; }
+    const xs = map.compartments.flatMap((c) => [c.center_mm[1] - c.ml_mm / 2, c.center_mm[1] + c.ml_mm / 2]);
+    const ys = map.compartments.flatMap((c) => [-c.center_mm[0] - c.ap_mm / 2, -c.center_mm[0] + c.ap_mm / 2]);
+    const pad = 4, x0 = Math.min(...xs, -map.search_radius_mm) - pad, y0 = Math.min(...ys, -map.search_radius_mm) - pad;
+    svg.setAttribute("viewBox", `${x0} ${y0} ${Math.max(...xs) + pad - x0} ${Math.max(...ys, map.search_radius_mm) + pad - y0}`);
+    for (const c of map.compartments) {
+      svg.append(s("ellipse", { class: "compartment", cx: c.center_mm[1], cy: -c.center_mm[0], rx: c.ml_mm / 2, ry: c.ap_mm / 2 }),
+        s("text", { class: "map-label", x: c.center_mm[1], y: -c.center_mm[0], "text-anchor": "middle" }, `${c.name} plateau`));
+    }
+    svg.append(s("circle", { class: "search-disc", cx: 0, cy: 0, r: map.search_radius_mm }));
+    for (const o of plan.options.tibial_offsets_mm) svg.append(s("circle", { class: "grid-site", cx: o[1], cy: -o[0], r: 0.7 }));
+    for (const [name, at] of Object.entries(map.native_mm)) {
+      svg.append(s("circle", { class: "native-site", cx: at[1], cy: -at[0], r: 1.0 }),
+        s("text", { class: "map-label", x: at[1] + 1.5, y: -at[0] - 1.5 }, `native ${name}`));
+    }
+    svg.append(s("text", { class: "map-label", x: x0 + 1, y: y0 + 4 }, "anterior ↑"), tunnel);
+    tunnel.setAttribute("cx", base.tibial_offset_mm[1]);
+    tunnel.setAttribute("cy", -base.tibial_offset_mm[0]);
+    connect();
+  })();
+  return {
+    section,
+    follow(c) { base = c; tunnel.setAttribute("cx", c.tibial_offset_mm[1]); tunnel.setAttribute("cy", -c.tibial_offset_mm[0]); },
+  };
+}
