@@ -81,6 +81,9 @@ def test_every_route_writes_its_audit_row(service):
     walk.call(doctor, "GET", p + "/plans", at + "/plans")
     walk.call(doctor, "GET", p + "/plans/{job_id}", f"{at}/plans/{plan['id']}")
     walk.call(doctor, "GET", p + "/plans/{job_id}/footprint-map", f"{at}/plans/{plan['id']}/footprint-map")
+    optimising = walk.call(doctor, "POST", p + "/plans/{job_id}/optimise", f"{at}/plans/{plan['id']}/optimise",
+                           expect=202, json={})
+    doctor.post(f"/api/v1/jobs/{optimising.json()['job_id']}/cancel")  # its work is not what this walk is about
     walk.call(doctor, "POST", p + "/plans/{job_id}/what-if", f"{at}/plans/{plan['id']}/what-if",
               json={"tibial_offset_mm": [0, 0]})
     walk.call(doctor, "POST", p + "/plans/{job_id}/viewer", f"{at}/plans/{plan['id']}/viewer", expect=201)

@@ -8,9 +8,10 @@ import pytest
 from acldss.knee.model import load_model
 from acldss.planning import knees_for, plan
 from acldss.planning.candidates import PlanOptions, Pretension
-from acldss.viewer.app import PlanViewer
+from acldss.protocols.lachman import anterior_translation_mm
+from acldss.viewer.app import VIEWS, PlanViewer
 from acldss.viewer.export import export_html
-from acldss.viewer.scene import strain_rgb
+from acldss.viewer.scene import _engine_q, _q, strain_rgb
 from viser_client import ViserClient
 
 ARTIFACTS = Path(__file__).parent / "artifacts"
@@ -153,3 +154,64 @@ def test_an_augmentation_shows_the_kept_native_bundle(knee):
     native = scene.segments(None, 0.0)["pACL"][0]
     assert np.allclose(segments["pACL"][0][0, 0], native[0, 0])
     assert segments["pACL"][1] == strain_rgb(float(moved.curves.strain_at("pACL", 0.0)))
+
+
+def test_the_lachman_poses_shown_are_the_tests_own(viewer, plan_result):
+    """The tibia the Lachman slider shows, read as an arthrometer reads it, gives the plan's
+    stored translation at every force: the poses are the test's, not a drawing."""
+    best = plan_result.candidates[0]
+    test, side = best.curves.lachman, viewer.scene.injured.spec.side
+    q0 = _engine_q(lambda key: test.coordinates[key][0], side)
+    for force, reading in zip(test.force_n[1:], test.anterior_translation_mm[1:], strict=True):
+        q = _q(best.curves, 0.0, side, force)
+        assert anterior_translation_mm(viewer.scene.injured, q0, q) == pytest.approx(reading, abs=1e-3)
+
+
+def test_the_lachman_slider_moves_the_tibia_and_the_views_move_the_camera(viewer, plan_result):
+    client = ViserClient(viewer.port)
+    try:
+        messages = client.receive()
+        force = next(m for m in messages if m["type"] == "GuiSliderMessage"
+                     and m["props"]["label"] == "Lachman force (N)")
+        client.send({"type": "GuiUpdateMessage", "uuid": force["uuid"], "updates": {"value": 134.0}})
+        after = client.receive(quiet_s=1.5)
+        views = next(m for m in messages if m["type"] == "GuiButtonGroupMessage")
+        client.send({"type": "GuiUpdateMessage", "uuid": views["uuid"], "updates": {"value": "Plateau from above"}})
+        camera = client.receive(quiet_s=1.5)
+    finally:
+        client.close()
+    best = plan_result.candidates[0]
+    position, _ = viewer.scene.tibia_pose(best.id, viewer.flexion_deg, 134.0)
+    moved = latest(after, "SetPositionMessage", "/tibia")
+    assert moved is not None and np.allclose(moved["position"], position, atol=1e-9)
+    unloaded, _ = viewer.scene.tibia_pose(best.id, viewer.flexion_deg)
+    assert not np.allclose(position, unloaded)
+    sent = [m for m in camera if m["type"] == "SetCameraPositionMessage"]
+    assert sent and np.allclose(sent[-1]["position"], VIEWS["Plateau from above"][0])
+
+
+def test_chromium_shows_the_surgeons_views(viewer):
+    """Each view button frames the joint from its side: the knee fills part of every view
+    and no two views draw the same picture."""
+    from PIL import Image
+    from playwright.sync_api import sync_playwright
+
+    ARTIFACTS.mkdir(exist_ok=True)
+    pictures = {}
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1024, "height": 700})
+        page.goto(f"http://127.0.0.1:{viewer.port}/")
+        page.wait_for_selector("canvas", timeout=30000)
+        page.wait_for_timeout(3000)
+        for view in VIEWS:
+            page.get_by_role("button", name=view, exact=True).click()
+            page.wait_for_timeout(2500)
+            path = ARTIFACTS / f"viewer-{view.lower().replace(' ', '-')}.png"
+            page.screenshot(path=str(path))
+            pictures[view] = np.asarray(Image.open(path).convert("RGB"), dtype=float)[150:650, 100:650]
+        browser.close()
+    for view, scene in pictures.items():
+        assert np.mean(np.abs(scene - 255.0).sum(axis=2) > 30) > 0.03, view  # the knee is in the picture
+    views = list(pictures.values())
+    assert all(np.abs(a - b).mean() > 2.0 for i, a in enumerate(views) for b in views[i + 1:])

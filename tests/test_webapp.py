@@ -4,6 +4,7 @@ the whole flow from log-in to plan result, a validation message, the plots' data
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from service import Service, environment, free_port
 
@@ -197,6 +198,18 @@ def test_dragging_the_tibial_tunnel_answers_with_its_candidate(service, page):
     page.click("#whatif-add")
     page.wait_for_selector("#ranking-table tbody tr[data-id$='(what-if)']")
     assert len(page.query_selector_all("#ranking-table tbody tr")) == len(plan["candidates"]) + 1
+
+    page.click("#optimise")  # the best position as a job, drawn with its region on the map
+    until(page, "document.getElementById('optimum-summary').textContent.length > 0", timeout_s=300)
+    finished = api(page, "/api/v1/jobs?status=succeeded&limit=500")["items"]
+    optimum = api(page, next(j for j in reversed(finished) if j["kind"] == "optimise")["result_url"])
+    drawn = [[float(v) for v in point.split(",")] for point in
+             page.get_attribute("#footprint-map .optimum-region", "points").split()]
+    expected = [[lateral, -anterior] for anterior, lateral in optimum["region_tibial_mm"]]
+    assert np.allclose(drawn, expected)
+    assert page.get_attribute("#footprint-map .optimum-site", "visibility") == "visible"
+    assert "against the grid's best" in page.text_content("#optimum-summary")
+    shot(page, "optimise-region")
     assert not page.csp_violations
 
 

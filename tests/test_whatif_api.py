@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 from acldss.knee.model import compile_model
 from acldss.knee.schema import loads_spec
+from acldss.planning.conventions import tunnel_pct
 from acldss.planning.explore import Position, what_if
 from service import Service, environment, free_port, planned_patient, wait_for
 from websockets.exceptions import ConnectionClosed
@@ -118,6 +119,30 @@ def test_the_footprint_map_is_the_plans_knee(planned):
     assert {c["name"] for c in drawn["compartments"]} == {"medial", "lateral"}
     medial = next(c for c in drawn["compartments"] if c["name"] == "medial")
     assert medial["center_mm"][1] < 0  # medial of the footprint
+
+
+def test_optimise_as_a_job_beats_the_grid_and_gives_its_region_in_both_conventions(planned):
+    doctor, pid, plan_id, plan = planned
+    started = doctor.post(f"/api/v1/patients/{pid}/plans/{plan_id}/optimise",
+                          json={"bundles": "single", "graft": "bptb", "tension": {"pretension_n": 40}})
+    assert started.status_code == 202
+    job = wait_for(doctor, started.json()["status_url"], timeout_s=600)
+    assert job["status"] == "succeeded", job
+    found = doctor.get(job["result_url"]).json()
+    assert found["best"]["ranking_error"] <= found["grid_best_error"] + 1e-9  # never worse than the octagon's best
+    assert found["evaluations"] > 9 and len(found["region_tibial_mm"]) == 12
+    intact = loads_spec(plan["knees"]["intact"])
+    assert found["region_tibial_pct"] == [tunnel_pct(intact, p) for p in found["region_tibial_mm"]]
+    assert found["best"]["tibial_position_pct"] == tunnel_pct(intact, found["best"]["tibial_offset_mm"])
+
+
+def test_an_optimise_job_can_be_cancelled(planned):
+    doctor, pid, plan_id, _ = planned
+    url = doctor.post(f"/api/v1/patients/{pid}/plans/{plan_id}/optimise", json={}).json()["status_url"]
+    wait_for(doctor, url, until=("running",))
+    assert doctor.post(f"{url}/cancel").status_code == 200
+    job = wait_for(doctor, url)
+    assert job["status"] == "cancelled", job
 
 
 def test_a_plan_under_uncertainty_through_the_api(planned):

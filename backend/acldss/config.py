@@ -16,7 +16,7 @@ ACLDSS_USER_MAX_RUNNING, ACLDSS_USER_MAX_JOBS
                       per user: jobs on the queue or running at once (default 8), and jobs queued or
                       running in all (default 2000, two full report batches); beyond, 429
 ACLDSS_TIME_LIMIT_<KIND>_S
-                      a job of that kind (CALIBRATION, PLAN, LACHMAN, REPORT) running longer is
+                      a job of that kind (CALIBRATION, PLAN, LACHMAN, REPORT, OPTIMISE) running longer is
                       stopped and failed (defaults: TIME_LIMITS_S)
 ACLDSS_JOB_PROCESSES  engine processes per job (default 1; see jobs/run.py)
 ACLDSS_TOKEN_HOURS    lifetime of a login token (default 12)
@@ -38,7 +38,7 @@ from pathlib import Path
 
 # generous bounds, not estimates: a default calibration takes 1-10 s, a default plan 10-60 s, a
 # plan over 64 knees drawn from the posterior a few minutes, a report a plan's time and a page
-TIME_LIMITS_S = {"calibration": 900.0, "plan": 1800.0, "lachman": 300.0, "report": 1800.0}
+TIME_LIMITS_S = {"calibration": 900.0, "plan": 1800.0, "lachman": 300.0, "report": 1800.0, "optimise": 600.0}
 
 
 @dataclass(frozen=True)

@@ -2,10 +2,12 @@
 // the native ACL attachments, the plan's grid of tunnel sites and a tunnel the surgeon drags.
 // Each position is simulated on the plan's knees over a websocket on which the newest
 // position wins; its numbers show under the map, its curves in the plan's plots, and it can
-// be added to the ranking.
+// be added to the ranking.  "Find the best position" runs optimise as a job and draws its
+// optimum and the region within 5 % of it.
 
 import { call, token } from "./api.js";
 import { h } from "./dom.js";
+import { jobPanel } from "./jobs.js";
 
 const SVG = "http://www.w3.org/2000/svg";
 const s = (tag, attrs = {}, ...children) => {
@@ -33,9 +35,30 @@ export function footprintSection(id, jobId, plan, { start, show, add }) {
   const numbers = h("p", { id: "whatif-numbers", "aria-live": "polite" }, "Drag the tunnel to try another position.");
   const addButton = h("button", { type: "button", class: "secondary", id: "whatif-add", disabled: true }, "Add to the ranking");
   const svg = s("svg", { id: "footprint-map", role: "img", "aria-label": "tibial plateau seen from above; drag the tunnel" });
+  const optimiseButton = h("button", { type: "button", class: "secondary", id: "optimise" }, "Find the best position");
+  const optimum = h("p", { id: "optimum-summary", "aria-live": "polite" });
+  const { panel, follow } = jobPanel("optimise");
   const section = h("section", { id: "footprint" }, h("h3", {}, "Tibial tunnel: what if it were here?"),
     h("p", { class: "help" }, "The plateau from above, anterior up; mm from the native anteromedial bundle's attachment. Grey dots: the plan's tunnel sites."),
-    svg, numbers, addButton);
+    svg, numbers, h("div", { class: "row" }, h("div", {}, addButton), h("div", {}, optimiseButton)), panel, optimum);
+  const region = s("polygon", { class: "optimum-region", points: "" });
+  const best = s("circle", { class: "optimum-site", r: 1.2, visibility: "hidden" });
+  optimiseButton.addEventListener("click", async () => {
+    const c = base;
+    const asked = { bundles: c.kind, graft: c.graft, tension: positionOf(c, c.tibial_offset_mm).tension };
+    const r = await call("POST", `/api/v1/patients/${id}/plans/${jobId}/optimise`, asked);
+    if (r.status !== 202) { optimum.textContent = r.data?.detail?.[0]?.msg || r.data?.detail || "Could not start."; return; }
+    await follow(r.data.status_url, async (job) => {
+      const o = (await call("GET", job.result_url)).data;
+      region.setAttribute("points", o.region_tibial_mm.map(([a, l]) => `${l},${-a}`).join(" "));
+      best.setAttribute("cx", o.best.tibial_offset_mm[1]);
+      best.setAttribute("cy", -o.best.tibial_offset_mm[0]);
+      best.setAttribute("visibility", "visible");
+      optimum.textContent = `Best position [${o.best.tibial_offset_mm.map((v) => v.toFixed(1)).join(", ")}] mm (${tunnelPct(o.best)}): ` +
+        `strain error ${o.best.ranking_error.toFixed(2)} against the grid's best ${o.grid_best_error.toFixed(2)} (${o.grid_best_id}); ` +
+        `the shaded region is within 5 % of it; ${o.evaluations} positions in ${o.elapsed_s.toFixed(1)} s.`;
+    });
+  });
   let base = start, seq = 0, latest = null, socket = null, pending = null;
   const tunnel = s("circle", { id: "whatif-tunnel", r: 1.6 });
 
@@ -95,7 +118,7 @@ export function footprintSection(id, jobId, plan, { start, show, add }) {
       svg.append(s("circle", { class: "native-site", cx: at[1], cy: -at[0], r: 1.0 }),
         s("text", { class: "map-label", x: at[1] + 1.5, y: -at[0] - 1.5 }, `native ${name}`));
     }
-    svg.append(s("text", { class: "map-label", x: x0 + 1, y: y0 + 4 }, "anterior ↑"), tunnel);
+    svg.append(s("text", { class: "map-label", x: x0 + 1, y: y0 + 4 }, "anterior ↑"), region, best, tunnel);
     tunnel.setAttribute("cx", base.tibial_offset_mm[1]);
     tunnel.setAttribute("cy", -base.tibial_offset_mm[0]);
     connect();

@@ -12,11 +12,12 @@ from sqlalchemy.orm import Session
 
 from ..calibration import CalibrationSummary
 from ..db.models import Result
+from ..planning.explore import Optimum
 from ..planning.result import PlanResult
 from ..protocols.lachman import LachmanResult
 from ..reports.batch import ReportJobResult
 
-JobResult = CalibrationSummary | PlanResult | LachmanResult | ReportJobResult
+JobResult = CalibrationSummary | PlanResult | LachmanResult | ReportJobResult | Optimum
 
 
 def stored_data(session: Session, job_id: str) -> dict:

@@ -35,6 +35,7 @@ class JobKind(StrEnum):
     PLAN = "plan"
     LACHMAN = "lachman"
     REPORT = "report"
+    OPTIMISE = "optimise"  # the best tunnel position on a finished plan's knees
 
 
 class Role(StrEnum):

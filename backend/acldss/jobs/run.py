@@ -20,6 +20,7 @@ from ..knee.schema import DEFAULT_MODEL, dumps_spec, load_spec, loads_spec
 from ..outcomes import Outcome, classify
 from ..planning import plan
 from ..planning.candidates import PlanOptions
+from ..planning.explore import OptimiseRequest, optimise
 from ..planning.uncertainty import plan_under_uncertainty
 from ..protocols.lachman import lachman
 from . import state
@@ -158,7 +159,18 @@ def _report(inputs: dict, reporter: Reporter) -> tuple[dict, list[Artefact]]:
     return ReportJobResult(summary=row, files=[f.name for f in files]).model_dump(mode="json"), files
 
 
-RUNNERS = {JobKind.CALIBRATION: _calibration, JobKind.PLAN: _plan, JobKind.LACHMAN: _lachman, JobKind.REPORT: _report}
+def _optimise(inputs: dict, reporter: Reporter) -> tuple[dict, list]:
+    """The best tunnel position on a finished plan's knees (``planning.explore.optimise``)."""
+    injured = compile_model(loads_spec(inputs["injured_model"]))
+    intact = compile_model(loads_spec(inputs["intact_model"]))
+    asked = OptimiseRequest.model_validate(inputs["request"])
+    result = optimise(injured, intact, asked.bundles, asked.graft, asked.tension, inputs["flexion_deg"],
+                      asked.femoral_free, workers=_processes(), progress=reporter.progress, cancel=reporter.cancel)
+    return result.model_dump(mode="json"), []
+
+
+RUNNERS = {JobKind.CALIBRATION: _calibration, JobKind.PLAN: _plan, JobKind.LACHMAN: _lachman, JobKind.REPORT: _report,
+           JobKind.OPTIMISE: _optimise}
 
 
 def run_job(job_id: str) -> None:

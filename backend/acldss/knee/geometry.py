@@ -112,21 +112,62 @@ def closed_plateau(c: Compartment, depth_mm: float) -> trimesh.Trimesh:
 
 
 def bone_meshes(spec: KneeSpec) -> dict[str, trimesh.Trimesh]:
-    """Schematic femur and tibia for display: shafts plus condyles and a plateau slab."""
-    comps = spec.contact.compartments
+    """Femur and tibia for display, shaped from the model's own geometry near the joint:
+    the condyles (the contact spheres) under a distal metaphysis that leaves the notch open
+    between them; the plateau's outline (the compartments) flaring down into the shaft,
+    with the tibial tubercle (the arthrometer's landmark), the intercondylar eminence's two
+    spines between the compartments, and the fibular head where the LCL inserts.  Display
+    only: contact uses the compartments themselves."""
+    comps = {c.name: c for c in spec.contact.compartments}
+    lateral = 1.0 if spec.side == "right" else -1.0
+    half = spec.contact.thickness_mm / 2
     shaft_r = 14 * MM
-    femur_shaft = trimesh.creation.cylinder(radius=shaft_r, segment=[[0, 0.02, 0], [0.01, 0.30, 0]])
-    condyles = [trimesh.creation.icosphere(3, radius=(c.condyle_radius_mm - spec.contact.thickness_mm / 2) * MM)
-                for c in comps]
-    for mesh, c in zip(condyles, comps, strict=True):
-        mesh.apply_translation(np.array(c.condyle_center_mm) * MM)
-    top = min(c.plateau_center_mm[1] for c in comps) - spec.contact.thickness_mm / 2
-    width = max(c.plateau_center_mm[2] + c.plateau_ml_mm / 2 for c in comps) - min(
-        c.plateau_center_mm[2] - c.plateau_ml_mm / 2 for c in comps)
-    slab = trimesh.creation.box(extents=[0.05, 0.012, width * MM])
-    slab.apply_translation([0, (top - 6) * MM, 0])
-    tibia_shaft = trimesh.creation.cylinder(radius=shaft_r, segment=[[0, (top - 10) * MM, 0], [0, -0.40, 0]])
+    # femur: each condyle's sphere, and a hull over their upper caps up to the shaft, so the
+    # notch stays open below the caps
+    condyles, caps = [], []
+    for c in comps.values():
+        r = c.condyle_radius_mm - half
+        sphere = trimesh.creation.icosphere(3, radius=r * MM)
+        sphere.apply_translation(np.array(c.condyle_center_mm) * MM)
+        condyles.append(sphere)
+        caps.append(sphere.vertices[sphere.vertices[:, 1] > (c.condyle_center_mm[1] + 0.35 * r) * MM])
+    femur_top = max(c.condyle_center_mm[1] for c in comps.values()) + 70.0
+    metaphysis = trimesh.convex.convex_hull(np.vstack([*caps, _circle(shaft_r, femur_top * MM, x=5 * MM)]))
+    femur_shaft = trimesh.creation.cylinder(radius=shaft_r, segment=[[5 * MM, femur_top * MM, 0], [0.01, 0.30, 0]])
+    # tibia: the plateau's outline at the subchondral surface, narrowing into the shaft
+    top = min(c.plateau_center_mm[1] for c in comps.values()) - half
+    outline = np.vstack([_ellipse(c, top) for c in comps.values()])
+    tubercle = np.array(spec.landmarks.arthrometer_mm) * MM
+    proximal = trimesh.convex.convex_hull(np.vstack([
+        outline, outline * [0.92, 1.0, 0.92] + [0, -8 * MM, 0], _circle(shaft_r, (top - 70) * MM),
+        tubercle + np.array([[0, 6, 8], [0, 6, -8], [0, -8, 0]]) * MM]))
+    tibia_shaft = trimesh.creation.cylinder(radius=shaft_r, segment=[[0, (top - 65) * MM, 0], [0, -0.40, 0]])
+    medial, lateral_c = comps["medial"], comps["lateral"]
+    spines = []
+    for c, toward in ((medial, 1.0), (lateral_c, -1.0)):  # each at its compartment's inner rim
+        z = c.plateau_center_mm[2] + toward * lateral * (c.plateau_ml_mm / 2 - 3.0)
+        spine = trimesh.creation.cone(radius=4 * MM, height=7 * MM)
+        spine.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))
+        spine.apply_translation(np.array([c.plateau_center_mm[0] - 2.0, top - 1.0, z]) * MM)
+        spines.append(spine)
+    lcl = next(b for b in spec.ligaments if b.name == "LCL").tibia_mm
+    head_centre = np.array([lcl[0] - 3.0, lcl[1] - 4.0, lcl[2] - lateral * 7.0]) * MM  # the LCL on its lateral face
+    fibula_head = trimesh.creation.icosphere(2, radius=10 * MM)
+    fibula_head.apply_translation(head_centre)
+    fibula_shaft = trimesh.creation.cylinder(radius=7 * MM, segment=[head_centre, head_centre + [0.01, -0.33, 0]])
     return {
-        "femur": trimesh.util.concatenate([femur_shaft, *condyles]),
-        "tibia": trimesh.util.concatenate([slab, tibia_shaft]),
+        "femur": trimesh.util.concatenate([metaphysis, femur_shaft, *condyles]),
+        "tibia": trimesh.util.concatenate([proximal, tibia_shaft, *spines, fibula_head, fibula_shaft]),
     }
+
+
+def _circle(radius_m: float, y_m: float, x: float = 0.0, count: int = 24) -> np.ndarray:
+    t = np.linspace(0, 2 * np.pi, count, endpoint=False)
+    return np.column_stack([x + radius_m * np.cos(t), np.full(count, y_m), radius_m * np.sin(t)])
+
+
+def _ellipse(c: Compartment, y_mm: float, count: int = 32) -> np.ndarray:
+    """A compartment's outline seen from above, at height ``y_mm``."""
+    t = np.linspace(0, 2 * np.pi, count, endpoint=False)
+    return np.column_stack([c.plateau_center_mm[0] + c.plateau_ap_mm / 2 * np.cos(t), np.full(count, y_mm),
+                            c.plateau_center_mm[2] + c.plateau_ml_mm / 2 * np.sin(t)]) * MM

@@ -59,7 +59,9 @@ def simulate(knee: KneeModel, lachman_flexion_deg: float) -> Curves:
         force_n={name: tensions[:, e].tolist() for e, name in enumerate(knee.bundles.names)},
         coordinates={key: [c[key] for c in coordinates] for key in coordinates[0]},
         lachman=LachmanCurve(flexion_deg=lachman_flexion_deg, force_n=list(DEFAULT_FORCES_N),
-                             anterior_translation_mm=test.translations_mm()))
+                             anterior_translation_mm=test.translations_mm(),
+                             coordinates={key: [p.coordinates[key] for p in test.points]
+                                          for key in test.points[0].coordinates}))
 
 
 def _simulate_candidate(task) -> Curves | str:

@@ -25,7 +25,7 @@ from pydantic import BaseModel, Field
 from ..knee.equilibrium import ConvergenceError
 from ..knee.model import KneeModel
 from ..knee.schema import ClosedModel
-from ..parallel import run_all
+from ..parallel import Cancelled, run_all
 from . import _ranked, _simulate_candidate, simulate
 from .candidates import (
     GRAFT_STIFFNESS_N_PER_MM,
@@ -40,6 +40,7 @@ from .candidates import (
     RestingLength,
     tension_label,
 )
+from .conventions import tunnel_pct
 from .result import CandidateResult, Curves, FailedCandidate
 from .score import strain_error
 
@@ -49,6 +50,7 @@ INFEASIBLE = 1e3  # a criterion no placeable graft comes near (the ACL-deficient
 REGION_SHARE = 0.05
 RAYS = 12
 MAX_EVALUATIONS = 60
+EXPECTED_EVALUATIONS = 9 + MAX_EVALUATIONS + 4 * RAYS  # grid, search, region: progress's denominator
 
 
 class WhatIfCandidate(CandidateResult):
@@ -68,6 +70,7 @@ class Optimum(BaseModel):
     evaluations: int
     elapsed_s: float
     region_tibial_mm: list[list[float]]  # polygon: tibial offsets within REGION_SHARE of the optimum
+    region_tibial_pct: list[dict[str, float]]  # the same polygon in surgeons' percentages (conventions)
 
 
 def candidate(kind: str, tibial_mm, femoral_mm, graft: str, tension: Pretension | RestingLength,
@@ -91,6 +94,16 @@ class Position(ClosedModel):
         label = (f"{ID_PREFIX[self.bundles]}-t[{t[0]:g},{t[1]:g}]" + (f"-f[{f[0]:g},{f[1]:g},{f[2]:g}]" if any(f) else "")
                  + f"-{tension_label(self.tension)}-{self.graft}")
         return candidate(self.bundles, t, f, self.graft, self.tension, label)
+
+
+class OptimiseRequest(ClosedModel):
+    """What optimise keeps: the bundles, graft and tension; the tunnel moves (the femoral
+    one too with ``femoral_free``)."""
+
+    bundles: Kind = "single"
+    graft: Literal["bptb", "hamstring", "quadriceps", "native"] = "bptb"
+    tension: Pretension | RestingLength = Field(default_factory=lambda: Pretension(pretension_n=40.0))
+    femoral_free: bool = False
 
 
 def _timed(task) -> tuple[Curves | str, float]:
@@ -132,9 +145,10 @@ class _Search:
     """The criterion over tunnel positions x = (tibial anterior, lateral[, femoral anterior,
     superior]) mm, counting evaluations and keeping the best."""
 
-    def __init__(self, injured, intact, kind, graft, tension, flexion, reference):
+    def __init__(self, injured, intact, kind, graft, tension, flexion, reference, progress=None, cancel=None):
         self.args = (injured, intact, kind, graft, tension, flexion, reference)
         self.evaluations, self.best = 0, (math.inf, None)
+        self.progress, self.cancel = progress, cancel
 
     def candidate(self, x) -> Candidate:
         _, _, kind, graft, tension, _, _ = self.args
@@ -148,6 +162,12 @@ class _Search:
         return [(injured, intact, self.candidate(x), flexion, reference) for x in points]
 
     def record(self, points, values) -> None:
+        """Counts and keeps the best; where a job runs it, reports progress and stops on
+        cancellation between evaluations (each a candidate's simulations)."""
+        if self.cancel is not None and self.cancel():
+            raise Cancelled(f"cancelled after {self.evaluations} positions")
+        if self.progress is not None:
+            self.progress(min(self.evaluations / EXPECTED_EVALUATIONS, 0.99), f"{self.evaluations} positions tried")
         self.evaluations += len(points)
         for x, f in zip(points, values, strict=True):
             if f < self.best[0]:
@@ -172,13 +192,14 @@ def _into_discs(x) -> np.ndarray:
 
 
 def optimise(injured: KneeModel, intact: KneeModel, kind: str, graft: str, tension: Pretension | RestingLength,
-             flexion_deg: float = 25.0, femoral_free: bool = False, workers: int | None = None) -> Optimum:
+             flexion_deg: float = 25.0, femoral_free: bool = False, workers: int | None = None, progress=None,
+             cancel=None) -> Optimum:
     """The tunnel position minimising the plan's criterion: the default grid's best as the
     start, then nlopt's COBYLA (derivative-free; each evaluation a candidate's simulations)
     over positions projected into the search discs."""
     started = time.perf_counter()
     reference = simulate(intact, flexion_deg)
-    search = _Search(injured, intact, kind, graft, tension, flexion_deg, reference)
+    search = _Search(injured, intact, kind, graft, tension, flexion_deg, reference, progress, cancel)
     grid_candidates = PlanOptions(bundles=[kind], grafts=[graft], tensions=[tension],
                                   lachman_flexion_deg=flexion_deg).candidates()
     grid = [np.array(c.tibial_offset_mm + ([0.0, 0.0] if femoral_free else [])) for c in grid_candidates]
@@ -202,7 +223,8 @@ def optimise(injured: KneeModel, intact: KneeModel, kind: str, graft: str, tensi
     entry = what_if(injured, intact, [search.candidate(best_x)], flexion_deg, reference=reference).candidates[0]
     return Optimum(best=CandidateResult(**{k: v for k, v in dict(entry).items() if k != "elapsed_s"}),
                    grid_best_id=grid_candidates[start].id, grid_best_error=float(grid_values[start]), evaluations=search.evaluations,
-                   elapsed_s=time.perf_counter() - started, region_tibial_mm=region)
+                   elapsed_s=time.perf_counter() - started, region_tibial_mm=region,
+                   region_tibial_pct=[tunnel_pct(intact.spec, point) for point in region])
 
 
 def _region(search: _Search, centre: np.ndarray, value: float, workers) -> list[list[float]]:

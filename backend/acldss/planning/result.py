@@ -13,6 +13,9 @@ class LachmanCurve(BaseModel):
     flexion_deg: float
     force_n: list[float]
     anterior_translation_mm: list[float]
+    # the pose at each force (clinical coordinate -> value per force), for the viewer's Lachman
+    # slider; absent in plans stored before it
+    coordinates: dict[str, list[float]] | None = None
 
     def at(self, force_n: float) -> float:
         """The translation at any force up to the test's top level (linear between levels)."""

@@ -15,6 +15,11 @@ from ..protocols.lachman import MAX_MANUAL_FORCE_N
 from .scene import SCALE_MAX, SCALE_STOPS, SLACK_RGB, PlanScene, rank_rgb
 
 FLEXION_RANGE_DEG = (0.0, 80.0)
+JOINT_CENTRE = (0.0, -0.015, 0.0)  # m, femur frame: between the condyles and the plateau
+# the surgeon's views of a right knee (a left one is its mirror): camera position and up
+VIEWS = {"Anterior": ((0.16, -0.015, 0.0), (0.0, 1.0, 0.0)),
+         "Lateral": ((0.0, -0.015, 0.16), (0.0, 1.0, 0.0)),
+         "Plateau from above": ((0.0, 0.16, 0.0), (1.0, 0.0, 0.0))}
 BONE_RGB, CARTILAGE_RGB = (230, 220, 200), (120, 170, 230)
 
 
@@ -39,7 +44,7 @@ class PlanViewer:
         api.set_up_direction("+y")
         # the knee is a tenth of a metre: start close, looking at the joint from antero-lateral
         self.server.initial_camera.position = (0.16, 0.02, 0.20)
-        self.server.initial_camera.look_at = (0.0, -0.03, 0.0)
+        self.server.initial_camera.look_at = JOINT_CENTRE
         meshes = bone_meshes(self.scene.intact.spec)
         femur = meshes["femur"]
         api.add_mesh_simple("/femur", femur.vertices, femur.faces, color=BONE_RGB, opacity=0.55)
@@ -73,7 +78,9 @@ class PlanViewer:
         self.dropdown.on_update(lambda _: self.select(self.dropdown.value))
         self.slider.on_update(lambda _: self.pose(self.slider.value))
         self.intact.on_update(lambda _: self.pose(self.flexion_deg))
-        self.force.on_update(lambda _: self._lachman())
+        self.force.on_update(lambda _: (self._lachman(), self.pose(self.flexion_deg)))
+        views = gui.add_button_group("View", tuple(VIEWS))
+        views.on_click(lambda event: self.look(event.target.value))
         self.play.on_click(lambda _: self._play())
         self.select(self.candidate_id)
 
@@ -88,8 +95,9 @@ class PlanViewer:
         with self.lock:
             self.flexion_deg = float(flexion_deg)
             shown = None if self.intact.value else self.candidate_id
-            position, wxyz = self.scene.tibia_pose(shown, self.flexion_deg)
-            segments = self.scene.segments(shown, self.flexion_deg)
+            force = float(self.force.value)
+            position, wxyz = self.scene.tibia_pose(shown, self.flexion_deg, force)
+            segments = self.scene.segments(shown, self.flexion_deg, force)
             with self.server.atomic():
                 self.tibia_frame.position, self.tibia_frame.wxyz = tuple(position), tuple(wxyz)
                 for name in list(self.lines):
@@ -118,8 +126,20 @@ class PlanViewer:
     def _lachman(self) -> None:
         force = float(self.force.value)
         curves = self.scene.curves(None if self.intact.value else self.candidate_id).lachman
+        moved = " (the tibia shown in the test's pose)" if force > 0 and curves.coordinates else ""
         self.lachman_text.content = (f"Lachman at {curves.flexion_deg:g}°: {force:.0f} N gives "
-                                     f"**{curves.at(force):.1f} mm** anterior translation")
+                                     f"**{curves.at(force):.1f} mm** anterior translation{moved}")
+
+    def look(self, view: str) -> None:
+        """Every connected client's camera to one of the surgeon's views of the joint."""
+        position, up = VIEWS[view]
+        if self.scene.injured.spec.side == "left":
+            position = (position[0], position[1], -position[2])
+        for client in self.server.get_clients().values():
+            with client.atomic():
+                client.camera.up_direction = up
+                client.camera.position = position
+                client.camera.look_at = JOINT_CENTRE
 
     def _play(self) -> None:
         if self.playing:

@@ -37,15 +37,25 @@ def rank_rgb(rank: int, count: int) -> tuple[int, int, int]:
     return (int(30 + 210 * t), int(120 + 20 * t), int(230 - 200 * t))
 
 
-def _q(curves: Curves, flexion_deg: float, side: str) -> np.ndarray:
-    """The engine's coordinates at a flexion angle, interpolated in the stored sweep."""
+def _engine_q(clinical, side: str) -> np.ndarray:
+    """The engine's coordinates from clinical ones (``clinical(name)`` -> mm or deg)."""
     q = np.empty(6)
     for i, name in enumerate(COORDINATES):
-        value = float(curves.along(curves.coordinates[CLINICAL_NAMES[name]], flexion_deg))
+        value = float(clinical(CLINICAL_NAMES[name]))
         if side == "left" and name in MIRRORED:
             value = -value
         q[i] = value * MM if i < 3 else np.radians(value)
     return q
+
+
+def _q(curves: Curves, flexion_deg: float, side: str, force_n: float = 0.0) -> np.ndarray:
+    """The pose at a flexion angle, interpolated in the stored sweep; with ``force_n`` > 0,
+    the Lachman test's pose at that force (at the test's own flexion), where the plan
+    stored it."""
+    test = curves.lachman
+    if force_n > 0.0 and test.coordinates:
+        return _engine_q(lambda key: np.interp(force_n, test.force_n, test.coordinates[key]), side)
+    return _engine_q(lambda key: curves.along(curves.coordinates[key], flexion_deg), side)
 
 
 class PlanScene:
@@ -86,15 +96,20 @@ class PlanScene:
                                                **self._paths(graft_bundles(self.intact, entry.candidate()))}
         return self._graft_paths[candidate_id]
 
-    def segments(self, candidate_id: str | None, flexion_deg: float) -> dict[str, tuple[np.ndarray, tuple]]:
-        """Per bundle: its polyline as segment pairs (S,2,3) in the femur frame, and its colour.
-        ``candidate_id`` None: the intact reference."""
+    def segments(self, candidate_id: str | None, flexion_deg: float,
+                 force_n: float = 0.0) -> dict[str, tuple[np.ndarray, tuple]]:
+        """Per bundle: its polyline as segment pairs (S,2,3) in the femur frame, and its colour
+        (its strain in the sweep at this angle; under a Lachman force, the unloaded strain at
+        the test's flexion: the plan stores no strains under load).  ``candidate_id`` None:
+        the intact reference."""
         if candidate_id is None:
             curves, paths, side = self.plan.reference.curves, self.native_paths, self.intact.spec.side
         else:
             curves, paths = self.curves(candidate_id), self.graft_paths(candidate_id)
             side = self.injured.spec.side
-        pose = tibia_pose(_q(curves, flexion_deg, side))
+        pose = tibia_pose(_q(curves, flexion_deg, side, force_n))
+        if force_n > 0.0 and curves.lachman.coordinates:
+            flexion_deg = curves.lachman.flexion_deg
         out = {}
         for name, (femur, tibia) in paths.items():
             points = np.vstack([femur, pose.to_femur(tibia)[0]])
@@ -106,11 +121,13 @@ class PlanScene:
         """A candidate's curves; ``None``: the intact reference's."""
         return self.plan.reference.curves if candidate_id is None else self.by_id[candidate_id].curves
 
-    def tibia_pose(self, candidate_id: str | None, flexion_deg: float) -> tuple[np.ndarray, np.ndarray]:
-        """Position and quaternion (w, x, y, z) of the tibia frame."""
+    def tibia_pose(self, candidate_id: str | None, flexion_deg: float,
+                   force_n: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Position and quaternion (w, x, y, z) of the tibia frame (under a Lachman force:
+        the test's pose)."""
         curves = self.curves(candidate_id)
         side = (self.intact if candidate_id is None else self.injured).spec.side
-        pose = tibia_pose(_q(curves, flexion_deg, side))
+        pose = tibia_pose(_q(curves, flexion_deg, side, force_n))
         return pose.p[0], _quaternion(pose.R[0])
 
     def femoral_sites(self) -> list[tuple[str, int, np.ndarray]]:

@@ -209,7 +209,9 @@ def within_quota(session, user, count: int) -> None:
                             "finish, or cancel some", headers={"Retry-After": "30"})
 
 
-def _start(session, user, kind, patient_id, inputs, key, response) -> JobCreated:
+def start_job(session, user, kind, patient_id, inputs, key, response) -> JobCreated:
+    """A job of ``kind`` for the patient: 429 past the user's bound, a replay of the same
+    Idempotency-Key the job made before, 202 with its status URL."""
     job = state.replayed(session, user.id, key)
     created = job is None
     if created:
@@ -258,7 +260,7 @@ async def start_calibration(patient_id: int, response: Response, user: CurrentUs
     body = body or CalibrationRequest()
     inputs = {"patient_id": patient_id, "exam": _examination(session, patient).model_dump(mode="json"),
               "starts": body.starts, "seed": body.seed}
-    return _start(session, user, JobKind.CALIBRATION, patient_id, inputs, idempotency_key, response)
+    return start_job(session, user, JobKind.CALIBRATION, patient_id, inputs, idempotency_key, response)
 
 
 def _jobs_of(session, patient_id, kind) -> list[Job]:
@@ -324,7 +326,7 @@ async def start_plan(patient_id: int, response: Response, user: CurrentUser, ses
     models = _calibrated_models(session, patient_id, body.calibration_job_id)
     inputs = {"patient_id": patient_id, "options": body.options.model_dump(mode="json"), "uncertainty": body.uncertainty,
               "injured_model": models["calibrated"].spec_toml, "intact_model": models["intact_twin"].spec_toml}
-    return _start(session, user, JobKind.PLAN, patient_id, inputs, idempotency_key, response)
+    return start_job(session, user, JobKind.PLAN, patient_id, inputs, idempotency_key, response)
 
 
 @router.get("/{patient_id}/plans", response_model=Page[JobListItem], responses=errors(404))
@@ -350,4 +352,4 @@ async def start_lachman(patient_id: int, response: Response, user: CurrentUser, 
     else:
         toml = _calibrated_models(session, patient_id, None)[body.model].spec_toml
     inputs = {"patient_id": patient_id, "model": toml, "flexion_deg": body.flexion_deg, "forces_n": body.forces_n}
-    return _start(session, user, JobKind.LACHMAN, patient_id, inputs, idempotency_key, response)
+    return start_job(session, user, JobKind.LACHMAN, patient_id, inputs, idempotency_key, response)

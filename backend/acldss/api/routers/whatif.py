@@ -10,18 +10,20 @@ import asyncio
 import threading
 from collections import OrderedDict
 
-from fastapi import APIRouter, HTTPException, WebSocket, WebSocketDisconnect, status
+from fastapi import APIRouter, HTTPException, Response, WebSocket, WebSocketDisconnect, status
 from pydantic import ValidationError
 
 from ...db.models import Job, JobKind, JobStatus
 from ...db.session import new_session
 from ...knee.schema import loads_spec
-from ...planning.explore import Position, WhatIfCandidate
+from ...planning.explore import OptimiseRequest, Position, WhatIfCandidate
 from ...planning.footprint import FootprintMap, footprint_map
 from ...planning.result import Curves
-from ..deps import CurrentUser, SessionDep, audit, credential, owned_patient
+from ..deps import CurrentUser, IdempotencyKey, SessionDep, audit, credential, owned_patient
 from ..engine import what_if_on_plan
 from ..results import stored_data
+from ..schemas import JobCreated, errors
+from .patients import start_job
 
 router = APIRouter(prefix="/api/v1/patients", tags=["plans"])
 PLANS_KEPT = 16
@@ -78,6 +80,21 @@ async def plan_what_if(patient_id: int, job_id: str, body: Position, user: Curre
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY,
                             [{"loc": ["body", "tibial_offset_mm"], "msg": result, "type": "value_error"}])
     return result
+
+
+@router.post("/{patient_id}/plans/{job_id}/optimise", response_model=JobCreated, status_code=202,
+             responses=errors(404, 429))
+async def plan_optimise(patient_id: int, job_id: str, response: Response, user: CurrentUser, session: SessionDep,
+                        body: OptimiseRequest | None = None, idempotency_key: IdempotencyKey = None):
+    """A job: the tunnel position minimising the plan's criterion on the plan's knees
+    (nlopt over the tibial, optionally femoral, position); its result at the job's
+    ``result_url``: ``best``, ``evaluations``, ``elapsed_s`` and the region within 5 % of the
+    optimum in both conventions."""
+    _finished_plan(session, user, patient_id, job_id)
+    knees, _, flexion = _plan_parts(session, job_id)
+    inputs = {"patient_id": patient_id, "plan_job_id": job_id, "request": (body or OptimiseRequest()).model_dump(mode="json"),
+              "flexion_deg": flexion, "injured_model": knees["injured"], "intact_model": knees["intact"]}
+    return start_job(session, user, JobKind.OPTIMISE, patient_id, inputs, idempotency_key, response)
 
 
 WS_POLICY_VIOLATION = 1008  # RFC 6455: the client broke the protocol's rules (no credential, no plan)
