@@ -9,12 +9,15 @@
 # to start without them: ACLDSS_SECRET_KEY, ACLDSS_POSTGRES_PASSWORD, ACLDSS_REDIS_PASSWORD.
 # The API is published on 127.0.0.1 only: it speaks plain HTTP, so put the hospital's
 # TLS reverse proxy in front of it rather than exposing it (README, "Access").
+# More worker machines: on each, ACLDSS_POSTGRES_HOST and ACLDSS_REDIS_HOST name the first
+# machine (its PostgreSQL and Redis reachable on the hospital's private network), and
+# `docker compose up --no-deps --scale worker=N worker` starts only workers.
 x-acldss: &acldss
   build: .
   image: acldss
   environment:
-    ACLDSS_DATABASE_URL: postgresql+psycopg://acldss:${ACLDSS_POSTGRES_PASSWORD:?set ACLDSS_POSTGRES_PASSWORD}@postgres:5432/acldss
-    ACLDSS_QUEUE_URL: redis://:${ACLDSS_REDIS_PASSWORD:?set ACLDSS_REDIS_PASSWORD}@redis:6379/0
+    ACLDSS_DATABASE_URL: postgresql+psycopg://acldss:${ACLDSS_POSTGRES_PASSWORD:?set ACLDSS_POSTGRES_PASSWORD}@${ACLDSS_POSTGRES_HOST:-postgres}:5432/acldss
+    ACLDSS_QUEUE_URL: redis://:${ACLDSS_REDIS_PASSWORD:?set ACLDSS_REDIS_PASSWORD}@${ACLDSS_REDIS_HOST:-redis}:6379/0
     ACLDSS_SECRET_KEY: ${ACLDSS_SECRET_KEY:?set ACLDSS_SECRET_KEY to a long random string}
     ACLDSS_DATA_DIR: /data
   volumes:

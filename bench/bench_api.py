@@ -1,6 +1,6 @@
 """API latency and job throughput against a started server, on SQLite and on PostgreSQL.
 
-    python bench/bench_api.py [--backend sqlite|postgresql|both] [--batch-workers 1,2,4] [--batch-patients 8]
+    python bench/bench_api.py [--backend sqlite|postgresql|both] [--batch-workers 1,2,4] [--batch-patients 16]
 
 Reads: one patient, 50 concurrent keep-alive connections from wrk (Debian's package, so
 that the load generator does not take the server's CPU), 10 s, p50 and p99 latency.
@@ -35,9 +35,13 @@ def wrk(svc: Service, client, pid: int) -> str:
     out = subprocess.run(["wrk", "-t1", "-c50", "-d10s", "--latency", "-H",
                           f"Authorization: {client.headers['Authorization']}", f"{svc.url}/api/v1/patients/{pid}"],
                          capture_output=True, text=True, check=True).stdout
-    percentiles = dict(re.findall(r"^\s+(50|99)%\s+(\S+)$", out, re.M))
+    percentiles = dict(re.findall(r"^\s+(50|99)%\s+(\S+)\s*$", out, re.M))
     rate = re.search(r"Requests/sec:\s+(\S+)", out).group(1)
-    return f"p50 {percentiles['50']}, p99 {percentiles['99']}, {rate} requests/s"
+    errors = re.search(r"Non-2xx or 3xx responses: (\d+)", out)
+    if len(percentiles) < 2:
+        raise RuntimeError(f"wrk's output has no latency distribution:\n{out}")
+    return (f"p50 {percentiles['50']}, p99 {percentiles['99']}, {rate} requests/s"
+            + (f" ({errors.group(1)} answers not 2xx)" if errors else ""))
 
 
 def fresh(backend: str) -> None:
@@ -84,19 +88,24 @@ def wait_batch(client, url: str, timeout_s: float = 3600) -> dict:
     return batch
 
 
+WORKER_START_S = 15.0  # an idle worker process is up (imports, compiled kernels loaded) well within this
+
+
 def batch_throughput(workers: int, patients: int) -> float:
-    """Patients per minute: the batch posted first, then ``workers`` worker processes started
-    (each its own process, as on separate machines) and timed until the batch is done."""
+    """Patients per minute: ``workers`` worker processes (each its own, as on separate
+    machines) started and given time to come up, then the batch posted and timed until
+    done; a worker's start-up is not the batch's throughput."""
     fresh("postgresql")
     with tempfile.TemporaryDirectory() as tmp:
         svc = Service(environment(Path(tmp), "postgresql"), free_port())
         svc.serve(workers=0)
         try:
             client = svc.user("bench", "clinician")
-            url = client.post("/api/v1/reports/batch", json=batch_of(patients)).json()["status_url"]
-            started = time.perf_counter()
             for _ in range(workers):
                 svc.start("worker", "--workers", "1")
+            time.sleep(WORKER_START_S)
+            started = time.perf_counter()
+            url = client.post("/api/v1/reports/batch", json=batch_of(patients)).json()["status_url"]
             batch = wait_batch(client, url)
             elapsed = time.perf_counter() - started
             assert all(r["status"] == "ok" for r in batch["rows"]), batch["rows"]
@@ -127,7 +136,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--backend", choices=["sqlite", "postgresql", "both"], default="both")
     parser.add_argument("--batch-workers", default="1,2,4", help="worker processes to drain the batch with")
-    parser.add_argument("--batch-patients", type=int, default=8)
+    parser.add_argument("--batch-patients", type=int, default=16)
     args = parser.parse_args()
     for backend in (["sqlite", "postgresql"] if args.backend == "both" else [args.backend]):
         reads_and_enqueue(backend)

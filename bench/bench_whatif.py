@@ -1,7 +1,8 @@
 """What-if latency through the API: a started server (SQLite, one worker) calibrates and
 plans a patient, then a client moves the tibial tunnel as a drag would, one position
 after another, and the latency of each answer is timed (the first, which starts the
-engine process and compiles the plan's knees, is reported apart).
+engine process and compiles the plan's knees, is reported apart); then the same over the
+drag websocket.
 
     python bench/bench_whatif.py [--positions 40]
 """
@@ -9,6 +10,7 @@ engine process and compiles the plan's knees, is reported apart).
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import tempfile
@@ -50,12 +52,33 @@ def main():
                                      timeout=300)
                 latencies.append(time.perf_counter() - started)
                 assert answer.status_code == 200, answer.text
+            live = _over_the_websocket(svc, client, pid, plan["id"], args.positions)
         finally:
             svc.stop()
     first, rest = latencies[0], np.array(latencies[1:]) * 1e3
     print(f"what-if through the API, {len(rest)} positions: p50 {np.percentile(rest, 50):.0f} ms, "
           f"p95 {np.percentile(rest, 95):.0f} ms (target p95 <= 100 ms); the first (engine start, knees compiled) "
           f"{first:.1f} s")
+    print(f"what-if over the drag websocket, {len(live)} positions one after another: p50 "
+          f"{np.percentile(live, 50):.0f} ms, p95 {np.percentile(live, 95):.0f} ms")
+
+
+def _over_the_websocket(svc, client, pid: int, plan_id: str, positions: int) -> np.ndarray:
+    """Each position sent once the previous answer is in (a hand that waits for the screen)."""
+    from websockets.sync.client import connect
+
+    latencies = []
+    with connect(f"ws://127.0.0.1:{svc.port}/api/v1/patients/{pid}/plans/{plan_id}/what-if/live") as socket:
+        socket.send(json.dumps({"token": client.headers["Authorization"].split()[1]}))
+        for k in range(positions):
+            angle = 2 * math.pi * k / positions
+            started = time.perf_counter()
+            socket.send(json.dumps({"seq": k, "position": {"tibial_offset_mm": [3 * math.cos(angle),
+                                                                                  3 * math.sin(angle)]}}))
+            answer = json.loads(socket.recv(timeout=300))
+            latencies.append(time.perf_counter() - started)
+            assert answer["seq"] == k and "candidate" in answer, answer
+    return np.array(latencies) * 1e3
 
 
 if __name__ == "__main__":

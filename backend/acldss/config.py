@@ -19,6 +19,7 @@ ACLDSS_TIME_LIMIT_<KIND>_S
                       a job of that kind (CALIBRATION, PLAN, LACHMAN, REPORT, OPTIMISE) running longer is
                       stopped and failed (defaults: TIME_LIMITS_S)
 ACLDSS_JOB_PROCESSES  engine processes per job (default 1; see jobs/run.py)
+ACLDSS_WORKER_NICE    how much lower the workers' CPU priority is than the API's (default 10)
 ACLDSS_TOKEN_HOURS    lifetime of a login token (default 12)
 ACLDSS_API_KEY_DAYS   lifetime of an API key (default 90)
 ACLDSS_LOGIN_WINDOW_S, ACLDSS_LOGIN_USER_FAILURES, ACLDSS_LOGIN_ADDRESS_ATTEMPTS
@@ -57,6 +58,7 @@ class Settings:
     user_max_running: int  # one user's jobs on the queue or running at once
     user_max_jobs: int  # one user's jobs queued or running; beyond, 429
     time_limits_s: dict  # per job kind: a job running longer is stopped and failed
+    worker_nice: int  # the workers' CPU priority below the API's (os.nice increment)
     token_hours: float
     api_key_days: float
     login_window_s: float
@@ -103,6 +105,7 @@ def settings() -> Settings:
         user_max_jobs=int(env.get("ACLDSS_USER_MAX_JOBS", "2000")),
         time_limits_s={kind: float(env.get(f"ACLDSS_TIME_LIMIT_{kind.upper()}_S", str(default)))
                        for kind, default in TIME_LIMITS_S.items()},
+        worker_nice=int(env.get("ACLDSS_WORKER_NICE", "10")),
         token_hours=float(env.get("ACLDSS_TOKEN_HOURS", "12")),
         api_key_days=float(env.get("ACLDSS_API_KEY_DAYS", "90")),
         login_window_s=float(env.get("ACLDSS_LOGIN_WINDOW_S", "900")),

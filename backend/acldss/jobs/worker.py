@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import threading
 import time
 
@@ -48,8 +49,11 @@ def start_reaper_thread() -> threading.Thread:
 
 
 def run_workers(workers: int) -> None:
-    """Blocks: ``workers`` job processes, plus a reaper process."""
+    """Blocks: ``workers`` job processes, plus a reaper process, all at a lower CPU priority
+    (``ACLDSS_WORKER_NICE``) so that on a machine shared with the API a request is answered
+    before the next slice of a simulation: jobs take seconds, a page should not."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    os.nice(settings().worker_nice)
     reaper = multiprocessing.get_context("spawn").Process(target=reaper_loop, name="acldss-reaper", daemon=True)
     reaper.start()
     engine().dispose()  # the job processes fork from here: each opens its own connections
