@@ -11,10 +11,7 @@ from sqlalchemy.orm import Session
 
 from ...calibration import CalibrationSummary
 from ...calibration.inputs import Examination, ExamTest, LachmanTest, MriLengths, PatientIn
-from ...config import settings
 from ...db.models import ExamTestRow, Job, JobKind, JobStatus, KneeModelRow, MriRow, Patient, Role, User
-from ...jobs import state
-from ...jobs.queue import dispatch_soon
 from ...knee.schema import DEFAULT_MODEL
 from ...planning.result import PlanResult
 from ...protocols.stress import TESTS
@@ -32,6 +29,7 @@ from ..schemas import (
     PlanRequest,
     errors,
 )
+from ..submit import start_job
 from .viewer import stop_viewers
 
 router = APIRouter(prefix="/api/v1/patients", tags=["patients"])
@@ -197,36 +195,6 @@ async def read_mri(patient_id: int, user: CurrentUser, session: SessionDep):
     row = session.get(MriRow, patient_id)
     audit(session, user, "read", "mri", patient_id, patient_id)
     return MriLengths() if row is None else MriLengths(**{k: getattr(row, k) for k in MriLengths.model_fields})
-
-
-def within_quota(session, user, count: int) -> None:
-    """429 when ``count`` more jobs would take the user past ``ACLDSS_USER_MAX_JOBS``."""
-    limit = settings().user_max_jobs
-    active = state.active_jobs(session, user.id)
-    if active + count > limit:
-        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
-                            f"you have {active} jobs queued or running and may have {limit}: wait for some to "
-                            "finish, or cancel some", headers={"Retry-After": "30"})
-
-
-def start_job(session, user, kind, patient_id, inputs, key, response) -> JobCreated:
-    """A job of ``kind`` for the patient: 429 past the user's bound, a replay of the same
-    Idempotency-Key the job made before, 202 with its status URL."""
-    job = state.replayed(session, user.id, key)
-    created = job is None
-    if created:
-        within_quota(session, user, 1)
-        job = state.create(session, kind, user.id, patient_id, inputs, key)
-    session.flush()
-    # a replay (the same Idempotency-Key) creates nothing: it reads the job made before
-    audit(session, user, "create" if created else "read", f"{kind}_job", job.id, patient_id)
-    session.commit()  # the job and its outbox mark in one transaction: from here it cannot be lost
-    if created:
-        dispatch_soon()
-    url = f"/api/v1/jobs/{job.id}"
-    response.headers["Location"] = url
-    response.status_code = status.HTTP_202_ACCEPTED
-    return JobCreated(job_id=job.id, status_url=url)
 
 
 def _examination(session, patient: Patient) -> Examination:

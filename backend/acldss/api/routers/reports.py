@@ -26,7 +26,8 @@ from ...reports.render import MEDIA_TYPES, render
 from ..deps import CurrentUser, SessionDep, audit, owned_patient
 from ..results import stored_data
 from ..schemas import BatchOut, BatchRowOut, JobCreated, ReportBatchRequest, errors
-from .patients import latest_finished, within_quota
+from ..submit import within_quota
+from .patients import latest_finished
 
 router = APIRouter(tags=["reports"])
 BINARY = {"schema": {"type": "string", "format": "binary"}}

@@ -23,7 +23,7 @@ from ..deps import CurrentUser, IdempotencyKey, SessionDep, audit, credential, o
 from ..engine import what_if_on_plan
 from ..results import stored_data
 from ..schemas import JobCreated, errors
-from .patients import start_job
+from ..submit import start_job
 
 router = APIRouter(prefix="/api/v1/patients", tags=["plans"])
 PLANS_KEPT = 16
