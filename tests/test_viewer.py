@@ -215,3 +215,28 @@ def test_chromium_shows_the_surgeons_views(viewer):
         assert np.mean(np.abs(scene - 255.0).sum(axis=2) > 30) > 0.03, view  # the knee is in the picture
     views = list(pictures.values())
     assert all(np.abs(a - b).mean() > 2.0 for i, a in enumerate(views) for b in views[i + 1:])
+
+
+def test_optimises_region_is_drawn_on_the_plateau(plan_result):
+    """With an optimise result the viewer draws its region as a closed line on the tibia
+    and the optimum as a sphere, at the tibial points those offsets name."""
+    from acldss.planning.explore import optimise
+
+    injured, intact = knees_for(load_model())
+    found = optimise(injured, intact, "single", "bptb", Pretension(pretension_n=40.0), workers=1)
+    v = PlanViewer(plan_result, port=0, optimum=found)
+    client = ViserClient(v.port)
+    try:
+        messages = client.receive()
+    finally:
+        client.close()
+        v.stop()
+    region = latest(messages, "LineSegmentsMessage", "/tibia/optimum_region")
+    pairs = np.asarray(region["props"]["points"]).reshape(-1, 2, 3)
+    expected = v.scene.region(found.region_tibial_mm)
+    assert np.allclose(pairs[:, 0], expected, atol=1e-9) and np.allclose(pairs[-1, 1], expected[0], atol=1e-9)
+    aacl = np.array(next(b for b in intact.spec.ligaments if b.name == "aACL").tibia_mm) * 1e-3
+    assert np.allclose(expected[:, 1], aacl[1])  # on the plateau, at the native footprint's height
+    assert latest(messages, "IcosphereMessage", "/tibia/optimum") is not None
+    placed = latest(messages, "SetPositionMessage", "/tibia/optimum")
+    assert np.allclose(placed["position"], v.scene.region([found.best.tibial_offset_mm])[0], atol=1e-9)

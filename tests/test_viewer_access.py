@@ -6,12 +6,14 @@ viewer answers 404."""
 from datetime import timedelta
 
 import httpx
+import numpy as np
 import pytest
 import viser
 import websockets.sync.client
 from acldss.db.models import Token, TokenKind, now
-from service import INJURED, PATIENT, SMALL_PLAN, Service, environment, free_port, planned_patient
+from service import INJURED, PATIENT, SMALL_PLAN, Service, environment, free_port, planned_patient, wait_for
 from sqlalchemy import create_engine, update
+from viser_client import ViserClient
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
 
@@ -87,6 +89,23 @@ def test_an_open_socket_closes_when_its_link_expires(service, planned):
     with connect(url) as socket:
         assert close_code(socket) == 4401
     assert httpx.get(f"{url}/").status_code == 404
+
+
+def test_a_plans_viewer_shows_its_newest_optimum(service, planned):
+    """A plan optimised before its viewer opens: the viewer draws the optimise job's region."""
+    doctor, pid, _ = planned
+    fresh = wait_for(doctor, doctor.post(f"/api/v1/patients/{pid}/plans", json=SMALL_PLAN).json()["status_url"])
+    optimised = wait_for(doctor, doctor.post(f"/api/v1/patients/{pid}/plans/{fresh['id']}/optimise",
+                                             json={}).json()["status_url"], timeout_s=600)
+    assert optimised["status"] == "succeeded", optimised
+    region = doctor.get(optimised["result_url"]).json()["region_tibial_mm"]
+    client = ViserClient(url=link(doctor, pid, fresh["id"]).replace("http://", "ws://"))
+    try:
+        messages = client.receive(quiet_s=2.0, limit_s=60.0)
+    finally:
+        client.close()
+    drawn = [m for m in messages if m["type"] == "LineSegmentsMessage" and m["name"] == "/tibia/optimum_region"]
+    assert drawn and np.asarray(drawn[-1]["props"]["points"]).reshape(-1, 2, 3).shape[0] == len(region)
 
 
 def test_a_deleted_patients_viewer_is_gone(service, planned):

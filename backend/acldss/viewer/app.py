@@ -1,5 +1,6 @@
 """The viser server: the knee at a flexion angle, ligaments coloured by strain, tunnel sites,
-and the controls (candidate, flexion, play, intact reference, Lachman force)."""
+optimise's region where the plan has one, and the controls (candidate, flexion, play, intact
+reference, Lachman force, views)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import numpy as np
 import viser
 
 from ..knee.geometry import bone_meshes, plateau_mesh
+from ..planning.explore import Optimum
 from ..planning.result import PlanResult
 from ..protocols.lachman import MAX_MANUAL_FORCE_N
 from .scene import SCALE_MAX, SCALE_STOPS, SLACK_RGB, PlanScene, rank_rgb
@@ -20,14 +22,15 @@ JOINT_CENTRE = (0.0, -0.015, 0.0)  # m, femur frame: between the condyles and th
 VIEWS = {"Anterior": ((0.16, -0.015, 0.0), (0.0, 1.0, 0.0)),
          "Lateral": ((0.0, -0.015, 0.16), (0.0, 1.0, 0.0)),
          "Plateau from above": ((0.0, 0.16, 0.0), (1.0, 0.0, 0.0))}
-BONE_RGB, CARTILAGE_RGB = (230, 220, 200), (120, 170, 230)
+BONE_RGB, CARTILAGE_RGB, OPTIMUM_RGB = (230, 220, 200), (120, 170, 230), (47, 143, 91)
 
 
 class PlanViewer:
     """One viser server showing one plan.  Bind it to 127.0.0.1: viser has no login."""
 
-    def __init__(self, plan: PlanResult, host: str = "127.0.0.1", port: int = 8080):
+    def __init__(self, plan: PlanResult, host: str = "127.0.0.1", port: int = 8080, optimum: Optimum | None = None):
         self.scene = PlanScene(plan)
+        self.optimum = optimum  # the plan's newest optimise result, drawn on the plateau where there is one
         self.server = viser.ViserServer(host=host, port=port, label="acldss plan viewer")
         self.candidate_id = self.scene.candidates[0].id  # rank 1
         self.flexion_deg = 30.0
@@ -61,6 +64,8 @@ class PlanViewer:
                 api.add_icosphere(f"{frame}/{candidate_id}", radius=0.0015, color=rank_rgb(rank, count),
                                   position=tuple(site))
                 api.add_label(f"{frame}/{candidate_id}/label", f"#{rank}", position=(0.0, 0.003, 0.0))
+        if self.optimum is not None:
+            self._optimum(api)
         self.lines: dict[str, viser.LineSegmentsHandle] = {}
         gui = self.server.gui
         ids = [c.id for c in self.scene.candidates]
@@ -83,6 +88,16 @@ class PlanViewer:
         views.on_click(lambda event: self.look(event.target.value))
         self.play.on_click(lambda _: self._play())
         self.select(self.candidate_id)
+
+    def _optimum(self, api) -> None:
+        """Optimise's region (within 5 % of the optimum's criterion) as a closed line on the
+        plateau, and the optimum as a sphere, both moving with the tibia."""
+        outline = self.scene.region(self.optimum.region_tibial_mm)
+        pairs = np.stack([outline, np.roll(outline, -1, axis=0)], axis=1)
+        api.add_line_segments("/tibia/optimum_region", pairs, OPTIMUM_RGB, thickness=0.0015)
+        best = self.scene.region([self.optimum.best.tibial_offset_mm])[0]
+        api.add_icosphere("/tibia/optimum", radius=0.002, color=OPTIMUM_RGB, position=tuple(best))
+        api.add_label("/tibia/optimum/label", "optimum", position=(0.0, 0.004, 0.0))
 
     def select(self, candidate_id: str) -> None:
         self.candidate_id = candidate_id

@@ -9,6 +9,7 @@ from collections import OrderedDict
 from collections.abc import Callable, Iterable
 from datetime import UTC, datetime
 
+from ..planning.explore import Optimum
 from ..planning.result import PlanResult
 
 
@@ -19,16 +20,18 @@ class ViewerRegistry:
         self._until: dict[str, datetime] = {}  # plan id -> when its last link expires
         self._lock = threading.Lock()
 
-    def port(self, plan_id: str, load_plan: Callable[[], PlanResult], until: datetime) -> int:
-        """The local port of ``plan_id``'s viewer, started from ``load_plan()`` if none runs;
-        kept at least ``until`` (the link's expiry).  Expired viewers stop first."""
+    def port(self, plan_id: str, load_plan: Callable[[], tuple[PlanResult, Optimum | None]], until: datetime) -> int:
+        """The local port of ``plan_id``'s viewer, started from ``load_plan()`` (the plan and
+        its newest optimise result, if any) if none runs; kept at least ``until`` (the link's
+        expiry).  Expired viewers stop first."""
         from .app import PlanViewer  # viser is heavy: imported when the first viewer opens
 
         with self._lock:
             self._stop(p for p, end in self._until.items() if end < datetime.now(UTC))
             viewer = self._viewers.get(plan_id)
             if viewer is None:
-                viewer = self._viewers[plan_id] = PlanViewer(load_plan(), host="127.0.0.1", port=0)
+                plan, optimum = load_plan()
+                viewer = self._viewers[plan_id] = PlanViewer(plan, host="127.0.0.1", port=0, optimum=optimum)
                 while len(self._viewers) > self.limit:
                     self._stop([next(iter(self._viewers))])
             self._viewers.move_to_end(plan_id)

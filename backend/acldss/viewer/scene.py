@@ -139,6 +139,13 @@ class PlanScene:
     def tibial_sites(self) -> list[tuple[str, int, np.ndarray]]:
         return self._sites("tibial_offset_mm", lambda b: b.tibia_mm)
 
+    def region(self, offsets_mm: list[list[float]]) -> np.ndarray:
+        """Tibial offsets ([anterior, lateral] mm, as optimise's region) as points in the
+        tibia frame (m): the graft's anteromedial tibial point moved by each."""
+        origin = next(b for b in self.intact.spec.ligaments if b.name == "aACL").tibia_mm
+        lateral = 1.0 if self.intact.spec.side == "right" else -1.0
+        return np.array([[origin[0] + a, origin[1], origin[2] + lateral * lat] for a, lat in offsets_mm]) * MM
+
     def _sites(self, key: str, point) -> list[tuple[str, int, np.ndarray]]:
         """(candidate id, rank, tunnel site in its bone's frame) of each distinct site's best candidate."""
         best: dict[tuple, CandidateResult] = {}

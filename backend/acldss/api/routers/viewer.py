@@ -15,6 +15,7 @@ from sqlalchemy import select
 
 from ...db.models import Job, JobKind, JobStatus, Token, TokenKind, as_utc, now
 from ...db.session import new_session
+from ...planning.explore import Optimum
 from ...planning.result import PlanResult
 from ...viewer.registry import ViewerRegistry
 from ..deps import CurrentUser, SessionDep, audit, owned_patient
@@ -55,9 +56,16 @@ def _plan_for(token: str) -> tuple[str, datetime]:
 
 
 def _viewer_port(job_id: str, until: datetime) -> int:
-    def load_plan() -> PlanResult:
+    def load_plan() -> tuple[PlanResult, Optimum | None]:
+        """The plan and its newest finished optimise job's result (drawn on the plateau)."""
         with new_session() as session:
-            return PlanResult.model_validate(stored_data(session, job_id))
+            plan = PlanResult.model_validate(stored_data(session, job_id))
+            patient_id = session.get(Job, job_id).patient_id
+            optimised = session.scalars(select(Job).where(Job.patient_id == patient_id, Job.kind == JobKind.OPTIMISE,
+                                                          Job.status == JobStatus.SUCCEEDED)
+                                        .order_by(Job.finished_at.desc())).all()
+            latest = next((j for j in optimised if j.inputs.get("plan_job_id") == job_id), None)
+            return plan, None if latest is None else Optimum.model_validate(stored_data(session, latest.id))
 
     return VIEWERS.port(job_id, load_plan, until)
 
