@@ -33,6 +33,15 @@ def reset_postgres() -> None:
     engine.dispose()
 
 
+def empty_database(backend: str, tmp_path: Path) -> str:
+    """The URL of an empty database for a migration test: a new SQLite file, or the
+    PostgreSQL test database emptied."""
+    if backend == "sqlite":
+        return f"sqlite:///{tmp_path / 'm.db'}"
+    reset_postgres()
+    return POSTGRES_URL
+
+
 def reset_redis() -> None:
     import redis
 

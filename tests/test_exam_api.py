@@ -6,7 +6,7 @@ import pytest
 from acldss.calibration.synthetic import perturbed_knee, synthetic_examination
 from acldss.db.migrate import alembic_config, upgrade
 from alembic import command
-from service import INJURED, PATIENT, POSTGRES_URL, Service, environment, free_port, patient_of, reset_postgres, wait_for
+from service import INJURED, PATIENT, Service, empty_database, environment, free_port, patient_of, wait_for
 from sqlalchemy import create_engine, text
 
 
@@ -101,12 +101,9 @@ def test_the_calibration_fits_every_stored_test_of_both_knees(clinician, exam):
         summary["identifiable"])
 
 
-@pytest.mark.parametrize("url", ["sqlite", POSTGRES_URL])
-def test_lachman_tests_stored_before_the_examination_survive_the_migration(url, tmp_path):
-    if url == "sqlite":
-        url = f"sqlite:///{tmp_path / 'm.db'}"
-    else:
-        reset_postgres()
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+def test_lachman_tests_stored_before_the_examination_survive_the_migration(backend, tmp_path):
+    url = empty_database(backend, tmp_path)
     command.upgrade(alembic_config(url), "0004")
     engine = create_engine(url)
     with engine.begin() as connection:

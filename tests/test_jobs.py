@@ -15,7 +15,17 @@ from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from alembic.script import ScriptDirectory
-from service import INJURED, PATIENT, POSTGRES_URL, Service, environment, free_port, reset_postgres, reset_redis, wait_for
+from service import (
+    INJURED,
+    PATIENT,
+    Service,
+    empty_database,
+    environment,
+    free_port,
+    reset_postgres,
+    reset_redis,
+    wait_for,
+)
 from sqlalchemy import JSON, bindparam, create_engine, func, select, text
 
 
@@ -105,12 +115,9 @@ def test_postgres_restart_gives_503_then_recovers(tmp_path):
         svc.stop()
 
 
-@pytest.mark.parametrize("url", ["sqlite", POSTGRES_URL])
-def test_migrations_build_exactly_the_models(url, tmp_path):
-    if url == "sqlite":
-        url = f"sqlite:///{tmp_path / 'm.db'}"
-    else:
-        reset_postgres()
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+def test_migrations_build_exactly_the_models(backend, tmp_path):
+    url = empty_database(backend, tmp_path)
     upgrade(url)
     engine = create_engine(url)
     with engine.connect() as connection:
@@ -223,14 +230,11 @@ def test_a_users_jobs_are_bounded(tmp_path):
         svc.stop()
 
 
-@pytest.mark.parametrize("url", ["sqlite", POSTGRES_URL])
-def test_report_files_move_out_of_their_results(url, tmp_path):
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+def test_report_files_move_out_of_their_results(backend, tmp_path):
     """Migration 0006: a report job's base64 PDF in its result becomes an artefact, and a
     queued job that may never have reached the queue is marked for the dispatcher."""
-    if url == "sqlite":
-        url = f"sqlite:///{tmp_path / 'm.db'}"
-    else:
-        reset_postgres()
+    url = empty_database(backend, tmp_path)
     command.upgrade(alembic_config(url), "0005")
     engine = create_engine(url)
     pdf = b"%PDF-1.4 a report"

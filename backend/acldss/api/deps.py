@@ -10,7 +10,7 @@ from fastapi.security import OAuth2PasswordBearer
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from ..db.models import AuditEntry, Patient, Role, Token, TokenKind, User, as_utc, now
+from ..db.models import AuditEntry, Job, JobKind, JobStatus, Patient, Role, Token, TokenKind, User, as_utc, now
 from ..db.session import new_session
 from .security import token_hash
 
@@ -103,3 +103,12 @@ async def paging(offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
 
 PageDep = Annotated[tuple[int, int], Depends(paging)]
 IdempotencyKey = Annotated[str | None, Header(description="the same key returns the same job instead of a new one")]
+
+
+def finished_plan(session: Session, user: User, patient_id: int, job_id: str) -> Job:
+    """The patient's finished plan job; 404 for anything else (another's, unfinished, not a plan)."""
+    owned_patient(session, user, patient_id)
+    job = session.get(Job, job_id)
+    if job is None or job.patient_id != patient_id or job.kind != JobKind.PLAN or job.status != JobStatus.SUCCEEDED:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no finished plan {job_id} for patient {patient_id}")
+    return job

@@ -32,15 +32,11 @@ def execute(job_id: str) -> None:
     dispatch_now()
 
 
-def _enqueue(job_id: str) -> None:
-    execute(job_id)
-
-
 def dispatch_now() -> int:
     """One round of the outbox (``dispatch.py``): jobs the queue lost marked again, then the
     chosen jobs sent.  Called after a job is created or finished, and by the reaper."""
     dispatch.recover_lost(queue_empty=HUEY.pending_count() == 0)
-    return dispatch.dispatch(_enqueue)
+    return dispatch.dispatch(execute)  # calling the task enqueues it
 
 
 def dispatch_soon() -> None:

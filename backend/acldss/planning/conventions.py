@@ -42,8 +42,14 @@ class Plateau:
         return self.lateral - self.medial
 
 
+def lateral_sign(spec: KneeSpec) -> float:
+    """+1 where the knee's lateral direction is +z (a right knee), -1 for a left knee, whose
+    frame is the right one mirrored in z."""
+    return 1.0 if spec.side == "right" else -1.0
+
+
 def plateau(spec: KneeSpec) -> Plateau:
-    sign = 1.0 if spec.side == "right" else -1.0
+    sign = lateral_sign(spec)
     parts = {c.name: c for c in spec.contact.compartments}
     xs = [(c.plateau_center_mm[0] - c.plateau_ap_mm / 2, c.plateau_center_mm[0] + c.plateau_ap_mm / 2)
           for c in parts.values()]
@@ -65,15 +71,28 @@ def _origin(spec: KneeSpec):
     return next(b for b in spec.ligaments if b.name == "aACL").tibia_mm
 
 
+def tunnel_point(spec: KneeSpec, offset_mm) -> list[float]:
+    """The tibial tunnel's centre (mm, tibia frame) at ``offset_mm`` ([anterior, lateral] mm
+    from the native aACL attachment), on the attachment's height."""
+    o = _origin(spec)
+    return [o[0] + offset_mm[0], o[1], o[2] + lateral_sign(spec) * offset_mm[1]]
+
+
+def offset_of(spec: KneeSpec, point_mm) -> list[float]:
+    """The offset ([anterior, lateral] mm) of a tibial point seen from above: the inverse of
+    ``tunnel_point``."""
+    o = _origin(spec)
+    return [point_mm[0] - o[0], lateral_sign(spec) * (point_mm[2] - o[2])]
+
+
 def tunnel_pct(spec: KneeSpec, offset_mm) -> dict[str, float]:
-    """The position of the tunnel at ``offset_mm`` ([anterior, lateral] mm from aACL's point)."""
-    o, sign = _origin(spec), (1.0 if spec.side == "right" else -1.0)
-    return position_pct(spec, [o[0] + offset_mm[0], o[1], o[2] + sign * offset_mm[1]])
+    """The position of the tunnel at ``offset_mm``."""
+    return position_pct(spec, tunnel_point(spec, offset_mm))
 
 
 def offset_of_pct(spec: KneeSpec, anterior_posterior: float, medial_lateral: float) -> list[float]:
     """The offset ([anterior, lateral] mm) of the tunnel at the given percentages."""
-    p, o = plateau(spec), _origin(spec)
+    p = plateau(spec)
     x = p.anterior - anterior_posterior / 100.0 * p.depth_mm
     u = p.medial + medial_lateral / 100.0 * p.width_mm
-    return [round(x - o[0], 3), round(u - p.lateral_sign * o[2], 3)]
+    return [round(v, 3) for v in offset_of(spec, [x, 0.0, p.lateral_sign * u])]

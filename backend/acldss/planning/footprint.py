@@ -8,6 +8,7 @@ from __future__ import annotations
 from pydantic import BaseModel
 
 from ..knee.schema import KneeSpec
+from .conventions import offset_of
 from .explore import TIBIAL_RADIUS_MM
 
 
@@ -26,11 +27,8 @@ class FootprintMap(BaseModel):
 
 
 def footprint_map(spec: KneeSpec) -> FootprintMap:
-    lateral = 1.0 if spec.side == "right" else -1.0  # a left knee's frame is the right one mirrored in z
-    origin = next(b for b in spec.ligaments if b.name == "aACL").tibia_mm
-
     def at(point) -> list[float]:
-        return [round(point[0] - origin[0], 2), round(lateral * (point[2] - origin[2]), 2)]
+        return [round(v, 2) for v in offset_of(spec, point)]
 
     return FootprintMap(
         side=spec.side,

@@ -10,6 +10,7 @@ import numpy as np
 from ..knee.kinematics import COORDINATES, tibia_pose
 from ..knee.model import KneeModel, compile_model
 from ..knee.schema import loads_spec
+from ..planning.conventions import tunnel_point
 from ..planning.graft import graft_bundles
 from ..planning.result import CandidateResult, Curves, PlanResult
 from ..protocols.readout import CLINICAL_NAMES, MIRRORED
@@ -142,9 +143,7 @@ class PlanScene:
     def region(self, offsets_mm: list[list[float]]) -> np.ndarray:
         """Tibial offsets ([anterior, lateral] mm, as optimise's region) as points in the
         tibia frame (m): the graft's anteromedial tibial point moved by each."""
-        origin = next(b for b in self.intact.spec.ligaments if b.name == "aACL").tibia_mm
-        lateral = 1.0 if self.intact.spec.side == "right" else -1.0
-        return np.array([[origin[0] + a, origin[1], origin[2] + lateral * lat] for a, lat in offsets_mm]) * MM
+        return np.array([tunnel_point(self.intact.spec, offset) for offset in offsets_mm]) * MM
 
     def _sites(self, key: str, point) -> list[tuple[str, int, np.ndarray]]:
         """(candidate id, rank, tunnel site in its bone's frame) of each distinct site's best candidate."""

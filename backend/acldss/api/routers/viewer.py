@@ -18,7 +18,7 @@ from ...db.session import new_session
 from ...planning.explore import Optimum
 from ...planning.result import PlanResult
 from ...viewer.registry import ViewerRegistry
-from ..deps import CurrentUser, SessionDep, audit, owned_patient
+from ..deps import CurrentUser, SessionDep, audit, finished_plan
 from ..origins import viewer_origin
 from ..results import stored_data
 from ..schemas import ViewerLink, errors
@@ -34,10 +34,7 @@ VIEWERS = ViewerRegistry(limit=6)  # per API process: viser servers are a few te
 async def open_viewer(patient_id: int, job_id: str, request: Request, user: CurrentUser, session: SessionDep):
     """A URL to the plan's 3D viewer, on the viewer's own origin, valid for 30 minutes and
     for this plan only."""
-    owned_patient(session, user, patient_id)
-    job = session.get(Job, job_id)
-    if job is None or job.patient_id != patient_id or job.kind != JobKind.PLAN or job.status != JobStatus.SUCCEEDED:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no finished plan {job_id} for patient {patient_id}")
+    finished_plan(session, user, patient_id, job_id)
     token, digest = new_token("v")
     session.add(Token(user_id=user.id, token_hash=digest, kind=TokenKind.VIEWER, name=job_id,
                       expires_at=now() + timedelta(minutes=TOKEN_MINUTES)))

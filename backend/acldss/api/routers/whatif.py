@@ -13,13 +13,13 @@ from collections import OrderedDict
 from fastapi import APIRouter, HTTPException, Response, WebSocket, WebSocketDisconnect, status
 from pydantic import ValidationError
 
-from ...db.models import Job, JobKind, JobStatus
+from ...db.models import JobKind
 from ...db.session import new_session
 from ...knee.schema import loads_spec
 from ...planning.explore import OptimiseRequest, Position, WhatIfCandidate
 from ...planning.footprint import FootprintMap, footprint_map
 from ...planning.result import Curves
-from ..deps import CurrentUser, IdempotencyKey, SessionDep, audit, credential, owned_patient
+from ..deps import CurrentUser, IdempotencyKey, SessionDep, audit, credential, finished_plan
 from ..engine import what_if_on_plan
 from ..results import stored_data
 from ..schemas import JobCreated, errors
@@ -47,19 +47,12 @@ def _plan_parts(session, job_id: str) -> tuple[dict, Curves, float]:
     return parts
 
 
-def _finished_plan(session, user, patient_id: int, job_id: str) -> None:
-    owned_patient(session, user, patient_id)
-    job = session.get(Job, job_id)
-    if job is None or job.patient_id != patient_id or job.kind != JobKind.PLAN or job.status != JobStatus.SUCCEEDED:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no finished plan {job_id} for patient {patient_id}")
-
-
 @router.get("/{patient_id}/plans/{job_id}/footprint-map", response_model=FootprintMap,
             responses={404: {"description": "no finished plan of this patient with this id"}})
 async def plan_footprint_map(patient_id: int, job_id: str, user: CurrentUser, session: SessionDep):
     """The tibial plateau seen from above around the native ACL footprint, in the plan's
     offsets (anterior, lateral mm), for drawing and dragging the tunnel on."""
-    _finished_plan(session, user, patient_id, job_id)
+    finished_plan(session, user, patient_id, job_id)
     knees, _, _ = _plan_parts(session, job_id)
     audit(session, user, "read", "plan_footprint_map", job_id, patient_id)
     return footprint_map(loads_spec(knees["intact"]))
@@ -71,7 +64,7 @@ async def plan_footprint_map(patient_id: int, job_id: str, user: CurrentUser, se
 async def plan_what_if(patient_id: int, job_id: str, body: Position, user: CurrentUser, session: SessionDep):
     """The candidate at ``body``'s position, as the plan would have scored it (its rank
     among the what-if alone: 1)."""
-    _finished_plan(session, user, patient_id, job_id)
+    finished_plan(session, user, patient_id, job_id)
     knees, reference, flexion = _plan_parts(session, job_id)
     audit(session, user, "read", "plan_what_if", job_id, patient_id)
     session.commit()  # the audit row written and the transaction ended before the engine's wait
@@ -90,7 +83,7 @@ async def plan_optimise(patient_id: int, job_id: str, response: Response, user: 
     (nlopt over the tibial, optionally femoral, position); its result at the job's
     ``result_url``: ``best``, ``evaluations``, ``elapsed_s`` and the region within 5 % of the
     optimum in both conventions."""
-    _finished_plan(session, user, patient_id, job_id)
+    finished_plan(session, user, patient_id, job_id)
     knees, _, flexion = _plan_parts(session, job_id)
     inputs = {"patient_id": patient_id, "plan_job_id": job_id, "request": (body or OptimiseRequest()).model_dump(mode="json"),
               "flexion_deg": flexion, "injured_model": knees["injured"], "intact_model": knees["intact"]}
@@ -109,7 +102,7 @@ async def _authorised(websocket: WebSocket, patient_id: int, job_id: str):
         token = first.get("token") if isinstance(first, dict) else None
         with new_session() as session:
             user, _ = await credential(token, session)
-            _finished_plan(session, user, patient_id, job_id)
+            finished_plan(session, user, patient_id, job_id)
             parts = _plan_parts(session, job_id)
             audit(session, user, "read", "plan_what_if_live", job_id, patient_id)
             session.commit()
