@@ -5,7 +5,7 @@ rotations under a moment (a couple)."""
 import numpy as np
 import pytest
 from acldss.calibration.sensitivity import curve_sensitivities
-from acldss.knee.model import with_bundle_parameters
+from acldss.knee.model import meniscus_modulus_mpa, with_bundle_parameters, with_meniscus_modulus
 from acldss.protocols.stress import TESTS, stress_poses
 
 CASES = {  # the test, its load levels, and bundles it loads
@@ -45,3 +45,24 @@ def test_sensitivities_are_the_curves_derivatives(acl_deficient_knee, kind):
     assert np.abs(exact - numeric).max() <= 0.01 * np.abs(numeric).max()
     if kind == "lachman":
         assert np.all(exact[1:] < 0.0)  # a stiffer or tighter restraint always lessens the laxity
+
+
+def test_the_meniscal_horns_modulus_sensitivity_is_the_curves_derivative(anatomic_acl_deficient_knee):
+    """The horn's contact force is linear in its modulus, so its column comes from one more
+    evaluation; against central differences of the re-solved Lachman.  At 134 N the condyle
+    rides the horn's slope, where faces come into contact as the modulus changes and the
+    curve bends: a 1 % step is 3 % off there, 0.2 % agrees."""
+    knee, test = anatomic_acl_deficient_knee, TESTS["lachman"]
+    levels = [0.0, 30.0, 67.0, 89.0, 134.0]
+    q0, poses = stress_poses(knee, test, test.flexion_deg, levels)
+    exact = curve_sensitivities(knee, ("pMCL",), test, levels, q0, poses, meniscus=True)[:, -1]
+    e0 = meniscus_modulus_mpa(knee)
+
+    def curve(modulus):
+        varied = with_meniscus_modulus(knee, modulus)
+        a, b = stress_poses(varied, test, test.flexion_deg, levels)
+        return np.array([test.read(varied, a, q) for q in b])
+
+    numeric = (curve(1.002 * e0) - curve(0.998 * e0)) / (0.004 * e0)
+    assert np.all(numeric[2:] < 0.0)  # the horn does restrain the deficient knee: stiffer, less laxity
+    assert np.abs(exact - numeric).max() <= 0.01 * np.abs(numeric).max()

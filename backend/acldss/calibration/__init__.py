@@ -16,7 +16,7 @@ import numpy as np
 from pydantic import BaseModel
 
 from ..knee.errors import ConvergenceError
-from ..knee.model import KneeModel, acl_deficient, compile_model
+from ..knee.model import KneeModel, acl_deficient, compile_model, meniscus_modulus_mpa
 from ..knee.names import ACL
 from ..knee.schema import KneeSpec, Posterior, Provenance
 from ..protocols.flexion import flexion_poses
@@ -32,6 +32,13 @@ class BundleFit(BaseModel):
     stiffness_n: float
     reference_strain: float
     spread: dict[str, float]  # per parameter: the range the near-optimal starts cover (0-1 of its search range)
+
+
+class MeniscusFit(BaseModel):
+    """The meniscal horns' fitted Young's modulus (one for all horns, shared by both knees)."""
+
+    youngs_modulus_mpa: float
+    spread: float  # the range the near-optimal starts cover (0-1 of its search range)
 
 
 class FitPoint(BaseModel):
@@ -90,6 +97,7 @@ class FitSummary(BaseModel):
     identifiable: list[str] = []
     tests: list[TestFit] = []
     posterior: PosteriorSummary | None = None
+    meniscus: MeniscusFit | None = None  # where the knee has meniscal horns
 
 
 class GenericTwin(BaseModel):
@@ -169,7 +177,9 @@ def _fit_summary(result: FitResult) -> FitSummary:
         points=[FitPoint(force_n=f, measured_mm=m, fitted_mm=float(x), residual_mm=float(x - m))
                 for f, m, x in zip(test.levels, test.measured, result.fitted[primary], strict=True)],
         rms_deg=result.rms_deg, identifiable=result.identifiable(), tests=tests,
-        posterior=PosteriorSummary(method=result.posterior().method, parameters=result.posterior_summary()))
+        posterior=PosteriorSummary(method=result.posterior().method, parameters=result.posterior_summary()),
+        meniscus=None if not p.meniscus else MeniscusFit(youngs_modulus_mpa=result.meniscus_modulus_mpa,
+                                                         spread=float(result.spreads()[-1])))
 
 
 def _measurements(exam: Examination) -> tuple[Measurement, ...]:
@@ -227,8 +237,9 @@ def _check_flexes(knee: KneeModel, label: str, rms_mm: float | None) -> None:
 
 def calibrate_exam(generic: KneeSpec, exam: Examination, starts: int = 8, seed: int = 0, workers: int | None = None,
                    progress=None, cancel=None, time_limit_s: float = 60.0) -> Calibration:
-    """Fit the personalised knee to every test of ``exam`` at once.  Without a test of the
-    other knee, the intact twin is the personalised generic knee: a lax injured knee's
+    """Fit the personalised knee to every test of ``exam`` at once (and its meniscal horns'
+    modulus, where it has them).  Without a test of the other knee, the intact twin is the
+    personalised generic knee (its horns too): a lax injured knee's
     fitted secondary restraints (stretched after the injury) would make the reference lax
     too, and nothing measures them on a healthy knee."""
     personal = compile_model(personalise(generic, exam.patient, exam.mri))
@@ -236,7 +247,8 @@ def calibrate_exam(generic: KneeSpec, exam: Examination, starts: int = 8, seed: 
     tests = _measurements(exam)
     both = any(m.knee == "contralateral" for m in tests)
     problem = FitProblem(deficient, deficient.bundles.names, tests, intact=personal if both else None,
-                         acl_bundles=ACL if both else (), time_limit_s=time_limit_s)
+                         acl_bundles=ACL if both else (), meniscus=meniscus_modulus_mpa(deficient) is not None,
+                         time_limit_s=time_limit_s)
     result = fit(problem, starts, seed, workers, progress, cancel)
     result.check_in_range()
     knees = result.fitted_knees()

@@ -49,7 +49,7 @@ from scipy.optimize import least_squares
 from scipy.stats import qmc
 
 from ..knee.equilibrium import ConvergenceError
-from ..knee.model import KneeModel, with_bundle_parameters
+from ..knee.model import KneeModel, meniscus_modulus_mpa, with_bundle_parameters, with_meniscus_modulus
 from ..knee.schema import Posterior
 from ..parallel import Cancelled, process_context
 from ..protocols.lachman import anterior_translation_mm, lachman_poses
@@ -66,6 +66,11 @@ PRIOR_WEIGHT = (NOISE_MM / PRIOR_SD) ** 2  # mm^2 per unit^2
 # 15 % of a stiffness, or of the strain range, in unit search coordinates
 TOLERANCE_K = np.log(1.15) / np.log(STIFFNESS_FACTORS[1] / STIFFNESS_FACTORS[0])
 TOLERANCE_STRAIN = 0.15
+# the meniscal horn's modulus: log-uniform over 0.25-4 x the model's (its elastic-foundation
+# stiffness is a lumped assumption, so the range is wide), identified within 15 % like a stiffness
+MENISCUS_FACTORS = (0.25, 4.0)
+MENISCUS_PARAMETER = "meniscus.youngs_modulus_mpa"
+TOLERANCE_MENISCUS = np.log(1.15) / np.log(MENISCUS_FACTORS[1] / MENISCUS_FACTORS[0])
 
 
 MAX_RMS_MM = 0.5  # a fit worse than this does not represent the patient (the arthrometer's noise is ~0.3 mm)
@@ -111,14 +116,18 @@ class FitProblem:
     Both knees are one patient's: ``model`` is the injured knee (no ACL), whose ``bundles``
     are fitted and shared with the other knee; ``intact``, where a contralateral test is
     given, is the same knee with its ACL, whose ``acl_bundles`` are fitted on it alone.
+    With ``meniscus``, the meniscal horns' Young's modulus is fitted too, shared by both
+    knees like every secondary restraint: after ACL section the condyle climbs the medial
+    horn, whose stiffness (an elastic foundation's lumped modulus) nothing measures.
     Search coordinates: every fitted bundle's stiffness (``bundles`` then ``acl_bundles``),
-    then their reference strains."""
+    then their reference strains, then the horn's modulus."""
 
     model: KneeModel
     bundles: tuple[str, ...]
     tests: tuple[Measurement, ...]
     intact: KneeModel | None = None
     acl_bundles: tuple[str, ...] = ()
+    meniscus: bool = False
     max_evaluations: int = 400
     time_limit_s: float = 60.0
 
@@ -134,18 +143,20 @@ class FitProblem:
 
     @property
     def n_parameters(self) -> int:
-        return 2 * len(self.fitted_bundles)
+        return 2 * len(self.fitted_bundles) + int(self.meniscus)
 
     @property
     def names(self) -> list[str]:
-        return [f"{b}.stiffness_n" for b in self.fitted_bundles] + [f"{b}.reference_strain" for b in self.fitted_bundles]
+        horn = [MENISCUS_PARAMETER] if self.meniscus else []
+        return ([f"{b}.stiffness_n" for b in self.fitted_bundles] + [f"{b}.reference_strain" for b in self.fitted_bundles]
+                + horn)
 
     def columns(self, knee: str) -> np.ndarray:
         """The search coordinates a test of ``knee`` depends on (the injured knee has no ACL)."""
         n, total = len(self.bundles), len(self.fitted_bundles)
         if knee == "contralateral":
-            return np.arange(2 * total)
-        return np.concatenate([np.arange(n), total + np.arange(n)])
+            return np.arange(self.n_parameters)
+        return np.concatenate([np.arange(n), total + np.arange(n), 2 * total + np.arange(int(self.meniscus))])
 
     def centre(self) -> tuple[np.ndarray, np.ndarray]:
         own = [self.model.bundles.names.index(n) for n in self.bundles]
@@ -162,30 +173,60 @@ class FitProblem:
         k0, _ = self.centre()
         low, high = STIFFNESS_FACTORS
         k = k0 * low * (high / low) ** u[:n]
-        strain = STRAIN_RANGE[0] + (STRAIN_RANGE[1] - STRAIN_RANGE[0]) * u[n:]
+        strain = STRAIN_RANGE[0] + (STRAIN_RANGE[1] - STRAIN_RANGE[0]) * u[n:2 * n]
         return k, strain
 
-    def coordinates(self, k: np.ndarray, strain: np.ndarray) -> np.ndarray:
+    def meniscus_modulus(self, u: np.ndarray) -> float | None:
+        """The horns' Young's modulus (MPa) of the search coordinates, where it is fitted."""
+        if not self.meniscus:
+            return None
+        low, high = MENISCUS_FACTORS
+        return float(meniscus_modulus_mpa(self.model) * low * (high / low) ** u[-1])
+
+    def coordinates(self, k: np.ndarray, strain: np.ndarray, meniscus_mpa: float | None = None) -> np.ndarray:
         k0, _ = self.centre()
         low, high = STIFFNESS_FACTORS
         uk = np.log(k / (k0 * low)) / np.log(high / low)
         us = (strain - STRAIN_RANGE[0]) / (STRAIN_RANGE[1] - STRAIN_RANGE[0])
-        return np.clip(np.concatenate([uk, us]), 0.0, 1.0)
+        u = [uk, us]
+        if self.meniscus:
+            low, high = MENISCUS_FACTORS
+            e0 = meniscus_modulus_mpa(self.model)
+            u.append([np.log((meniscus_mpa or e0) / (e0 * low)) / np.log(high / low)])
+        return np.clip(np.concatenate(u), 0.0, 1.0)
 
     def parameter_rates(self, u: np.ndarray) -> np.ndarray:
-        """d(stiffness_n, reference_strain)/du: the search coordinates' chain-rule factors."""
+        """d(stiffness_n, reference_strain, horn modulus)/du: the search coordinates'
+        chain-rule factors."""
         n = len(self.fitted_bundles)
         k, _ = self.parameters(u)
         low, high = STIFFNESS_FACTORS
-        return np.concatenate([k * np.log(high / low), np.full(n, STRAIN_RANGE[1] - STRAIN_RANGE[0])])
+        rates = [k * np.log(high / low), np.full(n, STRAIN_RANGE[1] - STRAIN_RANGE[0])]
+        if self.meniscus:
+            low, high = MENISCUS_FACTORS
+            rates.append([self.meniscus_modulus(u) * np.log(high / low)])
+        return np.concatenate(rates)
+
+    def log_scales(self) -> np.ndarray:
+        """d(ln stiffness, reference strain, ln horn modulus)/du: the posterior's units."""
+        total = len(self.fitted_bundles)
+        low, high = STIFFNESS_FACTORS
+        scales = [np.full(total, np.log(high / low)), np.full(total, STRAIN_RANGE[1] - STRAIN_RANGE[0])]
+        if self.meniscus:
+            low, high = MENISCUS_FACTORS
+            scales.append([np.log(high / low)])
+        return np.concatenate(scales)
 
     def knees(self, u: np.ndarray) -> dict[str, KneeModel]:
         """The injured knee and, where a contralateral test is given, the other knee."""
         k, strain = self.parameters(u)
         n = len(self.bundles)
+        horn = self.meniscus_modulus(u)
         knees = {"injured": with_bundle_parameters(self.model, self.bundles, k[:n], strain[:n])}
         if self.intact is not None:
             knees["contralateral"] = with_bundle_parameters(self.intact, self.fitted_bundles, k, strain)
+        if horn is not None:
+            knees = {name: with_meniscus_modulus(knee, horn) for name, knee in knees.items()}
         return knees
 
     def knee(self, u: np.ndarray) -> KneeModel:
@@ -197,7 +238,8 @@ class FitProblem:
 
     def tolerances(self) -> np.ndarray:
         n = len(self.fitted_bundles)
-        return np.concatenate([np.full(n, TOLERANCE_K), np.full(n, TOLERANCE_STRAIN)])
+        return np.concatenate([np.full(n, TOLERANCE_K), np.full(n, TOLERANCE_STRAIN),
+                               np.full(int(self.meniscus), TOLERANCE_MENISCUS)])
 
 
 class ExamSimulator:
@@ -253,7 +295,8 @@ class ExamSimulator:
             columns = p.columns(m.knee)
             bundles = p.bundles if m.knee == "injured" else p.fitted_bundles
             block = np.zeros((len(m.measured), p.n_parameters))
-            block[:, columns] = curve_sensitivities(knees[m.knee], bundles, m.test, m.levels, *guess) * m.weight
+            block[:, columns] = curve_sensitivities(knees[m.knee], bundles, m.test, m.levels, *guess,
+                                                    meniscus=p.meniscus) * m.weight
             blocks.append(block * rates[None, :])
         return np.vstack(blocks)
 
@@ -404,9 +447,7 @@ class FitResult:
         over (ln stiffness, reference strain), whose search coordinates are linear in them.
         The injured knee's is the marginal of the joint one over its own bundles."""
         p = self.problem
-        total = len(p.fitted_bundles)
-        low, high = STIFFNESS_FACTORS
-        scale = np.concatenate([np.full(total, np.log(high / low)), np.full(total, STRAIN_RANGE[1] - STRAIN_RANGE[0])])
+        scale = p.log_scales()
         covariance = scale[:, None] * self.covariance * scale[None, :]
         index = p.columns(knee)
         return Posterior(method=POSTERIOR_METHOD, parameters=[p.names[i] for i in index],
@@ -423,6 +464,9 @@ class FitResult:
         for i, b in enumerate(p.fitted_bundles):
             out[f"{b}.stiffness_n"] = {"mean": float(k[i]), "sd": float(k[i] * sd[i])}
             out[f"{b}.reference_strain"] = {"mean": float(strain[i]), "sd": float(sd[total + i])}
+        if p.meniscus:
+            horn = self.meniscus_modulus_mpa
+            out[MENISCUS_PARAMETER] = {"mean": horn, "sd": float(horn * sd[2 * total])}
         return out
 
     @cached_property
@@ -449,6 +493,11 @@ class FitResult:
         k, strain = p.parameters(self.best.u)
         return {b: {"stiffness_n": float(k[i]), "reference_strain": float(strain[i])}
                 for i, b in enumerate(p.fitted_bundles) if bundles is None or b in bundles}
+
+    @property
+    def meniscus_modulus_mpa(self) -> float | None:
+        """The fitted horns' Young's modulus, where the fit had it as a parameter."""
+        return self.problem.meniscus_modulus(self.best.u)
 
     def fitted_knees(self) -> dict[str, KneeModel]:
         return self.problem.knees(self.best.u)

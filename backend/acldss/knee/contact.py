@@ -60,6 +60,7 @@ class ContactSurface:
     dissipation: float  # c (s/m)
     face_modulus: np.ndarray  # (F,) K of each face's foundation: the cartilage's, or a meniscus'
     face_thickness: np.ndarray  # (F,) h of each face's foundation
+    meniscal: np.ndarray  # (F,) bool: the face is a meniscal horn's (whose modulus a calibration fits)
 
     @cached_property
     def arrays(self) -> ContactArrays:

@@ -103,14 +103,14 @@ def _contact(spec: KneeSpec) -> ContactSurface:
     face with its foundation."""
     c = spec.contact
     cartilage = foundation_modulus(c.youngs_modulus_mpa * 1e6, c.poisson_ratio)
-    meshes, compartment, modulus, thickness = [], [], [], []
+    meshes, compartment, modulus, thickness, meniscal = [], [], [], [], []
     spheres = [(comp.condyle_center_mm, comp.condyle_radius_mm) for comp in c.compartments]
     for k, comp in enumerate(c.compartments):
-        layers = [(rimmed_plateau(comp), cartilage, c.thickness_mm)]
+        layers = [(rimmed_plateau(comp), cartilage, c.thickness_mm, False)]
         if comp.meniscus is not None:
             m = comp.meniscus
             layers.append((meniscus_mesh(comp), foundation_modulus(m.youngs_modulus_mpa * 1e6, c.poisson_ratio),
-                           m.thickness_mm))
+                           m.thickness_mm, True))
         # each of the condyle's spheres meets the compartment's faces: an extension facet is
         # a further sphere with its own copy of them
         facets = [k]
@@ -118,11 +118,12 @@ def _contact(spec: KneeSpec) -> ContactSurface:
             facets.append(len(spheres))
             spheres.append((comp.extension_facet.center_mm, comp.extension_facet.radius_mm))
         for sphere in facets:
-            for mesh, k_face, h_mm in layers:
+            for mesh, k_face, h_mm, horn in layers:
                 meshes.append(mesh)
                 compartment.append(np.full(len(mesh.faces), sphere))
                 modulus.append(np.full(len(mesh.faces), k_face))
                 thickness.append(np.full(len(mesh.faces), h_mm * MM))
+                meniscal.append(np.full(len(mesh.faces), horn))
     return ContactSurface(
         centroids=np.concatenate([m.triangles_center for m in meshes]),
         areas=np.concatenate([m.area_faces for m in meshes]),
@@ -135,6 +136,7 @@ def _contact(spec: KneeSpec) -> ContactSurface:
         dissipation=c.dissipation_s_per_m,
         face_modulus=np.concatenate(modulus),
         face_thickness=np.concatenate(thickness),
+        meniscal=np.concatenate(meniscal),
     )
 
 
@@ -258,6 +260,31 @@ def with_bundle_parameters(model: KneeModel, names, stiffness_n, reference_strai
     bundles = replace(model.bundles, stiffness=k,
                       zero_load_length=lig.zero_load_length(model.bundles.reference_length, strain))
     return replace(model, spec=model.spec.model_copy(update={"ligaments": ligaments}), bundles=bundles)
+
+
+def meniscus_modulus_mpa(model: KneeModel) -> float | None:
+    """The Young's modulus of the knee's meniscal horns (one for all: a calibration fits it
+    as one parameter), or None where the knee has none."""
+    moduli = {c.meniscus.youngs_modulus_mpa for c in model.spec.contact.compartments if c.meniscus is not None}
+    if len(moduli) > 1:
+        raise ValueError("the meniscal horns have different moduli: a fit sets them as one")
+    return moduli.pop() if moduli else None
+
+
+def with_meniscus_modulus(model: KneeModel, youngs_modulus_mpa: float) -> KneeModel:
+    """The model with every meniscal horn's Young's modulus set: the fast variant for a
+    fit's inner loop (the contact surface's horn faces rescaled, no remeshing; the spec is
+    kept consistent)."""
+    contact = model.spec.contact
+    compartments = [c if c.meniscus is None else
+                    c.model_copy(update={"meniscus": c.meniscus.model_copy(
+                        update={"youngs_modulus_mpa": float(youngs_modulus_mpa)})})
+                    for c in contact.compartments]
+    surface = model.contact
+    horn = foundation_modulus(float(youngs_modulus_mpa) * 1e6, contact.poisson_ratio)
+    surface = replace(surface, face_modulus=np.where(surface.meniscal, horn, surface.face_modulus))
+    spec = model.spec.model_copy(update={"contact": contact.model_copy(update={"compartments": compartments})})
+    return replace(model, spec=spec, contact=surface)
 
 
 def with_muscle_activation(model: KneeModel, activation: np.ndarray) -> KneeModel:

@@ -282,11 +282,12 @@ class Gravity(SpecPart):
 class Posterior(SpecPart):
     """What the calibration leaves uncertain: a Gaussian over the fitted bundles'
     (ln stiffness, reference strain), in ``parameters``' order (``"aPCL.stiffness_n"``,
-    ..., then the reference strains), about the model's own values."""
+    ..., then the reference strains, then ``"meniscus.youngs_modulus_mpa"``'s logarithm
+    where the horns were fitted), about the model's own values."""
 
     method: str = Field(description="how it was obtained, e.g. Laplace at the optimum")
     parameters: list[str]
-    covariance: list[list[float]] = Field(description="of ln(stiffness / N) and reference strain")
+    covariance: list[list[float]] = Field(description="of ln(stiffness / N), reference strain and ln(modulus / MPa)")
 
     @model_validator(mode="after")
     def _square(self):

@@ -2,7 +2,8 @@
 from the calibrated knee's posterior (its model file's ``provenance.posterior``), and per
 candidate how often it ranks first, the spread of its rank and of its laxity.
 
-Each sample draws the injured knee's fitted bundle parameters from its posterior.  Where
+Each sample draws the injured knee's fitted parameters (its bundles', and its meniscal
+horns' modulus where the knee has them) from its posterior.  Where
 the intact twin was fitted with it (a contralateral test: one joint fit of both knees),
 one draw from the twin's joint posterior gives both knees their shared bundles and the
 twin its ACL, so the two stay one patient's; a twin without a posterior (the
@@ -15,7 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..knee.model import KneeModel, with_bundle_parameters
+from ..calibration.fit import MENISCUS_PARAMETER
+from ..knee.model import KneeModel, meniscus_modulus_mpa, with_bundle_parameters, with_meniscus_modulus
 from ..knee.schema import MAX_REFERENCE_STRAIN
 from ..parallel import Cancelled
 from . import plan
@@ -31,22 +33,34 @@ def _posterior(model: KneeModel):
     return None if provenance is None else provenance.posterior
 
 
-def _draw(model: KneeModel, rng: np.random.Generator) -> dict[str, tuple[float, float]]:
-    """Per fitted bundle, a (stiffness, reference strain) drawn from ``model``'s posterior."""
+def _draw(model: KneeModel, rng: np.random.Generator) -> dict[str, float]:
+    """Each fitted parameter (``posterior.parameters``' names) drawn from ``model``'s
+    posterior: stiffnesses and the horns' modulus log-normally, reference strains normally."""
     posterior = _posterior(model)
-    names = [p.split(".")[0] for p in posterior.parameters[: len(posterior.parameters) // 2]]
-    index = [model.bundles.names.index(n) for n in names]
-    mean = np.concatenate([np.log(model.bundles.stiffness[index]), model.reference_strain[index]])
-    draw = rng.multivariate_normal(mean, np.asarray(posterior.covariance), method="cholesky")
-    n = len(names)
-    strain = np.clip(draw[n:], -MAX_REFERENCE_STRAIN, MAX_REFERENCE_STRAIN)
-    return {name: (float(np.exp(draw[i])), float(strain[i])) for i, name in enumerate(names)}
+    mean = np.array([_value(model, name) for name in posterior.parameters])
+    logged = np.array([not name.endswith(".reference_strain") for name in posterior.parameters])
+    mean[logged] = np.log(mean[logged])
+    values = rng.multivariate_normal(mean, np.asarray(posterior.covariance), method="cholesky")
+    values[logged] = np.exp(values[logged])
+    values[~logged] = np.clip(values[~logged], -MAX_REFERENCE_STRAIN, MAX_REFERENCE_STRAIN)
+    return dict(zip(posterior.parameters, values.tolist(), strict=True))
 
 
-def _with(model: KneeModel, drawn: dict[str, tuple[float, float]]) -> KneeModel:
-    names = [n for n in drawn if n in model.bundles.names]
-    return with_bundle_parameters(model, names, np.array([drawn[n][0] for n in names]),
-                                  np.array([drawn[n][1] for n in names]))
+def _value(model: KneeModel, name: str) -> float:
+    """A fitted parameter's value in ``model`` (a posterior's mean)."""
+    if name == MENISCUS_PARAMETER:
+        return meniscus_modulus_mpa(model)
+    bundle, field = name.split(".")
+    i = model.bundles.names.index(bundle)
+    return float(model.bundles.stiffness[i] if field == "stiffness_n" else model.reference_strain[i])
+
+
+def _with(model: KneeModel, drawn: dict[str, float]) -> KneeModel:
+    names = [n for n in model.bundles.names if f"{n}.stiffness_n" in drawn]
+    model = with_bundle_parameters(model, names, np.array([drawn[f"{n}.stiffness_n"] for n in names]),
+                                   np.array([drawn[f"{n}.reference_strain"] for n in names]))
+    horn = drawn.get(MENISCUS_PARAMETER)
+    return model if horn is None else with_meniscus_modulus(model, horn)
 
 
 def sample_knees(injured: KneeModel, intact: KneeModel, rng: np.random.Generator) -> tuple[KneeModel, KneeModel]:
