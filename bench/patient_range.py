@@ -3,7 +3,7 @@ sides (the cases and curve family of tests/test_patient_range.py), on the anatom
 unless --model says otherwise: per case the fit's RMS and the plan's scored candidates,
 or the refusal's words.
 
-    python bench/patient_range.py [--model PATH] [--starts 2]
+    python bench/patient_range.py [--model PATH] [--starts 4]
 """
 
 from __future__ import annotations
@@ -22,13 +22,13 @@ from acldss.knee.errors import ConvergenceError  # noqa: E402
 from acldss.knee.model import compile_model, load_model  # noqa: E402
 from acldss.knee.schema import ANATOMIC_MODEL  # noqa: E402
 from acldss.planning import plan  # noqa: E402
-from test_patient_range import CASES, OPTIONS, deficient_curve  # noqa: E402
+from test_patient_range import CASES, OPTIONS, STARTS, deficient_curve  # noqa: E402
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", default=str(ANATOMIC_MODEL), help="default: the anatomic knee")
-    parser.add_argument("--starts", type=int, default=2)
+    parser.add_argument("--starts", type=int, default=STARTS)
     args = parser.parse_args()
     knee = load_model(args.model)
     for laxity, height, side in CASES:

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from acldss.knee.contact import ContactSurface, foundation_modulus
+from acldss.knee.contact import ONSET_M, ContactSurface, face_pressure, face_pressure_slope, foundation_modulus
 from acldss.knee.geometry import plateau_mesh
 from acldss.knee.kinematics import tibia_pose
 from acldss.knee.schema import Compartment
@@ -19,7 +19,7 @@ def flat_plate(nonlinear: bool) -> ContactSurface:
         centroids=plate.triangles_center, areas=plate.area_faces, compartment=np.zeros(len(plate.faces), int),
         sphere_centers=np.array([[0.0, R, 0.0]]), sphere_radii=np.array([R]), modulus=K, thickness=H,
         nonlinear=nonlinear, dissipation=0.0, face_modulus=np.full(len(plate.faces), K),
-        face_thickness=np.full(len(plate.faces), H))
+        face_thickness=np.full(len(plate.faces), H), meniscal=np.zeros(len(plate.faces), bool))
 
 
 def press(surface, depth):
@@ -56,6 +56,23 @@ def test_pressure_peaks_under_the_sphere_and_vanishes_outside():
     contact_radius = np.sqrt(R ** 2 - (R - depth) ** 2)
     assert np.all(state.pressure[0, r > contact_radius + 1e-4] == 0)
     assert state.pressure[0].max() == pytest.approx(K * depth / H, rel=0.01)
+
+
+@pytest.mark.parametrize("nonlinear", [False, True])
+def test_a_face_enters_contact_with_a_continuous_stiffness(nonlinear):
+    """Over the onset ramp the pressure's slope rises from zero to the law's, so the force
+    field has no kink where a face comes into contact; the slope is the pressure's
+    derivative and the pressure the energy's, across the ramp and beyond it."""
+    plate = flat_plate(nonlinear)
+    slope = [face_pressure_slope(d, K, H, nonlinear) for d in (1e-12, ONSET_M * (1 - 1e-9), ONSET_M * (1 + 1e-9))]
+    assert slope[0] < 1e-5 * K / H
+    assert slope[1] == pytest.approx(slope[2], rel=1e-6)
+    for depth in (0.3 * ONSET_M, 0.9 * ONSET_M, 1.5 * ONSET_M, 0.5e-3):
+        step = 1e-3 * min(depth, ONSET_M)
+        numeric = (face_pressure(depth + step, K, H, nonlinear) - face_pressure(depth - step, K, H, nonlinear)) / (2 * step)
+        assert face_pressure_slope(depth, K, H, nonlinear) == pytest.approx(numeric, rel=1e-5)
+        energy = plate.energy_density(np.full((2, len(plate.areas)), [[depth + step], [depth - step]]))[:, 0]
+        assert (energy[0] - energy[1]) / (2 * step) == pytest.approx(face_pressure(depth, K, H, nonlinear), rel=1e-4)
 
 
 def test_a_left_knees_contact_faces_mirror_the_right_knees(anatomic_knee):

@@ -1,7 +1,9 @@
 """Calibrate and plan over ACL-deficient patients from tight to very lax, short to tall,
-both sides, on the anatomic knee: every case up to 18 mm at 134 N fits and is planned,
-laxer ones are planned or refused in words, never a bad fit reported as a success, and no
-plan dies on one candidate (issue 14)."""
+both sides, on the anatomic knee: every case from 6 to 22 mm at 134 N fits and is planned,
+laxer ones are refused in words, never a bad fit reported as a success, and no plan dies
+on one candidate (issue 14)."""
+
+import re
 
 import numpy as np
 import pytest
@@ -28,20 +30,23 @@ OPTIONS = PlanOptions(bundles=["single", "double"], tibial_offsets_mm=[[0.0, 0.0
                       tensions=[Pretension(pretension_n=20.0), Pretension(pretension_n=60.0)])
 
 
-PLANNED_UP_TO_MM = 18.0  # the anatomic knee's reach today: laxer patients are refused in words (issue 14 asks 20)
+PLANNED_UP_TO_MM = 22.0  # the anatomic knee's reach with its meniscal horn fitted: laxer patients are refused
 CASES = [(6.0, 1.50, "left"), (8.0, 1.60, "right"), (10.0, 1.65, "right"), (12.0, 1.70, "left"), (14.0, 1.78, "left"),
-         (16.0, 1.85, "right"), (18.0, 1.90, "right"), (20.0, 1.95, "left"), (22.0, 2.00, "left")]
+         (16.0, 1.85, "right"), (18.0, 1.90, "right"), (20.0, 1.95, "left"), (22.0, 2.00, "left"),
+         (26.0, 1.75, "right"), (30.0, 1.75, "left")]
+STARTS = 4  # of the search; a calibration's default is 8 (two left the 18 mm case at RMS 0.54 mm)
 
 
 @pytest.mark.parametrize(("laxity_mm", "height_m", "side"), CASES)
 def test_each_patient_is_planned_or_refused_in_words(anatomic_knee, laxity_mm, height_m, side):
     patient = Patient(height_m=height_m, mass_kg=24.0 * height_m ** 2, side=side)
     try:
-        result = calibrate(anatomic_knee.spec, patient, LachmanTest(points=deficient_curve(laxity_mm)), starts=2,
-                           workers=1)
+        result = calibrate(anatomic_knee.spec, patient, LachmanTest(points=deficient_curve(laxity_mm)),
+                           starts=STARTS, workers=1)
     except LaxityOutOfRange as err:
         assert laxity_mm > PLANNED_UP_TO_MM, str(err)
-        assert str(err).startswith("laxity outside the model's range (")
+        assert re.match(r"laxity outside the model's range \(fit RMS \d+\.\d\d mm; the knee (reaches at most "
+                        r"\d+\.\d mm at|gives way before) 134 N", str(err)), str(err)
         return
     assert result.fit.rms_mm <= MAX_RMS_MM and not result.fit.on_bound
     planned = plan(compile_model(result.injured), compile_model(result.intact_twin), OPTIONS, workers=1)

@@ -391,8 +391,19 @@ class FitResult:
             if curves is not None:
                 self.best, self.fitted = start, curves
                 return
-        raise LaxityOutOfRange("laxity outside the model's range (the best fit's knee gives way: it has no "
-                               "stable pose along every test)")
+        raise LaxityOutOfRange(self._gives_way(finished[0]))
+
+    def _gives_way(self, start: StartResult) -> str:
+        """The refusal of a fit whose every start's knee gives way along a test: the search's
+        own misfit (its warm-started solves held), and how far the knee gets at 134 N."""
+        p = self.problem
+        misfit = start.objective - PRIOR_WEIGHT * float(np.sum((start.u - p.prior) ** 2))
+        rms = np.sqrt(max(misfit, 0.0) / sum(len(m.measured) for m in p.tests))
+        test = p.tests[self.primary()]
+        reach = _translation_at(p.knee(start.u), test.flexion_deg, RANGE_FORCE_N)
+        said = "gives way before" if reach is None else f"reaches at most {reach:.1f} mm at"
+        return (f"laxity outside the model's range (fit RMS {rms:.2f} mm; the knee {said} {RANGE_FORCE_N:g} N; "
+                "the best fit's knee has no stable pose along every test)")
 
     def rms(self, tests, unit: str) -> float | None:
         """The RMS misfit over the readings of those ``tests`` (indices) read in ``unit``."""

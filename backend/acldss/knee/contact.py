@@ -7,6 +7,13 @@ pressure ``p = K d / h`` (linear) or ``p = -K ln(1 - d/h)`` (nonlinear) with
 sphere's normal at the face.  The force field is then the gradient of the stored energy,
 so statics and energy checks hold exactly.  Dissipation follows Hunt & Crossley, as in
 OpenSim's ElasticFoundationForce: ``p (1 + 1.5 c d')``.
+
+A face enters contact over its first ``ONSET_M`` of depth with a quadratic ramp: the law
+reads the depth ``d - ONSET_M / 2`` beyond it and ``d^2 / (2 ONSET_M)`` within it, so the
+pressure's slope rises from zero instead of jumping.  Without it a face coming into
+contact is a kink in the force field, and where an equilibrium sits on one (a lax knee
+with a near-free axial rotation) Newton cycles between the two sides' stiffnesses.  2 um
+shifts every pressure by at most 1 um of depth (OpenSim's foundation has no ramp).
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ from numba import njit
 from .kinematics import Pose
 
 CELLS_PER_SIDE = 6
+ONSET_M = 2e-6  # depth over which a face's pressure slope rises from zero (see above)
 
 
 def foundation_modulus(youngs_modulus, poisson_ratio):
@@ -89,12 +97,21 @@ class ContactSurface:
         return order, start, center, radius, np.array([k for k, _ in groups], dtype=np.int64)
 
     def energy_density(self, depth):
+        """The work of a face's pressure from first touch to ``depth`` (J/m^2): over the
+        onset ramp K d^3 / (6 ONSET_M h) (for the nonlinear law its first order: the ramp
+        holds a few millionths of a loaded face's energy), then the law's own energy at
+        the shifted depth.
+        (The nonlinear law's saturation beyond 0.999 h is left out: no knee gets there.)"""
         d = np.maximum(depth, 0.0)
         k, h = self.face_modulus, self.face_thickness
+        ramp = k * np.minimum(d, ONSET_M) ** 3 / (6.0 * ONSET_M * h)
+        shifted, start = np.maximum(d - 0.5 * ONSET_M, 0.5 * ONSET_M), 0.5 * ONSET_M
         if self.nonlinear:
-            d = np.minimum(d, 0.999 * h)
-            return k * ((h - d) * np.log1p(-d / h) + d)
-        return 0.5 * k * d * d / h
+            shifted = np.minimum(shifted, 0.999 * h)
+            law = k * ((h - shifted) * np.log1p(-shifted / h) + shifted - (h - start) * np.log1p(-start / h) - start)
+        else:
+            law = 0.5 * k * (shifted * shifted - start * start) / h
+        return ramp + law
 
     def evaluate(self, pose: Pose, v: np.ndarray | None = None) -> ContactState:
         """Contact on a batch of poses (for tests and readouts; the solvers call the kernel)."""
@@ -120,9 +137,18 @@ class ContactState:
 def face_pressure(depth, modulus, thickness, nonlinear):
     if depth <= 0.0:
         return 0.0
+    d = _law_depth(depth)
     if nonlinear:
-        return -modulus * np.log1p(-min(depth, 0.999 * thickness) / thickness)
-    return modulus * depth / thickness
+        return -modulus * np.log1p(-min(d, 0.999 * thickness) / thickness)
+    return modulus * d / thickness
+
+
+@njit(cache=True)
+def _law_depth(depth):
+    """The depth the pressure law reads: the onset ramp's, then the depth less half of it."""
+    if depth < ONSET_M:
+        return 0.5 * depth * depth / ONSET_M
+    return depth - 0.5 * ONSET_M
 
 
 @njit(cache=True)
@@ -217,9 +243,10 @@ def face_pressure_slope(depth, modulus, thickness, nonlinear):
     """d(face_pressure)/d(depth) (Pa/m)."""
     if depth <= 0.0:
         return 0.0
+    d, rate = _law_depth(depth), min(depth / ONSET_M, 1.0)
     if nonlinear:
-        return modulus / (thickness - depth) if depth < 0.999 * thickness else 0.0
-    return modulus / thickness
+        return rate * modulus / (thickness - d) if d < 0.999 * thickness else 0.0
+    return rate * modulus / thickness
 
 
 @njit(cache=True)

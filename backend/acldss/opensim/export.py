@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..knee.contact import foundation_modulus
+from ..knee.contact import ONSET_M, foundation_modulus
 from ..knee.geometry import bone_meshes, closed_plateau, meniscus_mesh
 from ..knee.kinematics import COORDINATES, ROTATION_AXES
 from ..knee.ligaments import EPS_L
@@ -300,7 +300,9 @@ def _contact(forces, geometry, model: KneeModel, out_dir: Path, stem: str) -> li
             facet = comp.extension_facet
             spheres.append((f"{comp.name}_extension_facet", np.array(facet.center_mm) * 1e-3, facet.radius_mm * 1e-3))
         for sphere, center, radius in spheres:
-            _sphere(geometry, sphere, center, radius)
+            # OpenSim's foundation has no onset ramp: its sphere, half the ramp smaller, gives
+            # our pressure on every face past the ramp (contact.ONSET_M)
+            _sphere(geometry, sphere, center, radius - 0.5 * ONSET_M)
             for surface, _, stiffness in surfaces:
                 label = "" if surface.endswith("_plateau") else "_meniscus"
                 prefix = comp.name if sphere.endswith("_condyle") else f"{comp.name}_extension_facet"

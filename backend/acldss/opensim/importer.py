@@ -30,6 +30,7 @@ import numpy as np
 import trimesh
 from scipy.optimize import least_squares
 
+from ..knee.contact import ONSET_M
 from ..knee.geometry import eminence_height, inner_sign, surface_height
 from ..knee.kinematics import COORDINATES
 from ..knee.schema import DEFAULT_MODEL, Eminence, KneeSpec, load_spec, parse_spec
@@ -295,6 +296,12 @@ def _muscles(reader: _Reader) -> tuple[list[dict], dict | None]:
     return muscles, patella
 
 
+def _condyle_radius_mm(sphere) -> float:
+    """An OpenSim contact sphere's radius as ours: half the onset ramp larger, so that our
+    pressure past the ramp is OpenSim's foundation's (the exporter's inverse)."""
+    return (float(sphere.findtext("radius")) + 0.5 * ONSET_M) * 1e3
+
+
 def fit_plateau(mesh: trimesh.Trimesh) -> dict:
     """Plateau centre, size, slope, dish radius and eminence of a mesh's upper surface (the
     faces facing up the tibia): the inverse of ``geometry.plateau_mesh``.  The dish is
@@ -415,7 +422,7 @@ def _contact(reader: _Reader) -> tuple[dict, list[str]]:
             if mesh is None:
                 continue
             comp = {"name": name, "condyle_center_mm": [x * 1e3 for x in _floats(sphere, "location")],
-                    "condyle_radius_mm": float(sphere.findtext("radius")) * 1e3, **fit_plateau(mesh),
+                    "condyle_radius_mm": _condyle_radius_mm(sphere), **fit_plateau(mesh),
                     "source": f"imported from {reader.path.name}: sphere, and plateau fitted to "
                               f"{plate.findtext('filename')}"}
             compartments.append(comp)
@@ -431,7 +438,7 @@ def _contact(reader: _Reader) -> tuple[dict, list[str]]:
             known["meniscus_mesh"] = mesh_name
         elif mesh_name in by_plateau and sphere_name not in by_sphere and "extension_facet" not in known:
             known["extension_facet"] = {"center_mm": [x * 1e3 for x in _floats(sphere, "location")],
-                                        "radius_mm": float(sphere.findtext("radius")) * 1e3,
+                                        "radius_mm": _condyle_radius_mm(sphere),
                                         "source": f"imported from {reader.path.name}"}
             by_sphere[sphere_name] = known
         elif not (sphere_name in by_sphere and known.get("meniscus_mesh") == mesh_name):
