@@ -1,5 +1,5 @@
 """Calibrate and plan ACL-deficient patients from 6 to 22 mm at 134 N, 1.50-2.00 m, both
-sides (the cases and curve family of tests/test_patient_range.py), on the anatomic knee
+sides (the cases and curve family of tests/test_patient_range.py), on the generic (anatomic) knee
 unless --model says otherwise: per case the fit's RMS and the plan's scored candidates,
 or the refusal's words.
 
@@ -20,14 +20,14 @@ from acldss.calibration.fit import LaxityOutOfRange  # noqa: E402
 from acldss.calibration.inputs import LachmanTest, Patient  # noqa: E402
 from acldss.knee.errors import ConvergenceError  # noqa: E402
 from acldss.knee.model import compile_model, load_model  # noqa: E402
-from acldss.knee.schema import ANATOMIC_MODEL  # noqa: E402
+from acldss.knee.schema import DEFAULT_MODEL  # noqa: E402
 from acldss.planning import plan  # noqa: E402
 from test_patient_range import CASES, OPTIONS, STARTS, deficient_curve  # noqa: E402
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--model", default=str(ANATOMIC_MODEL), help="default: the anatomic knee")
+    parser.add_argument("--model", default=str(DEFAULT_MODEL), help="default: the generic (anatomic) knee")
     parser.add_argument("--starts", type=int, default=STARTS)
     args = parser.parse_args()
     knee = load_model(args.model)

@@ -13,7 +13,7 @@ import argparse
 
 import numpy as np
 from acldss.knee.model import compile_model
-from acldss.knee.schema import ANATOMIC_MODEL, KneeSpec, load_spec
+from acldss.knee.schema import DEFAULT_MODEL, KneeSpec, load_spec
 from acldss.protocols.plausibility import PUBLISHED, figures, holds
 from scipy.optimize import minimize
 
@@ -96,7 +96,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--search", type=int, default=0, help="evaluations of Nelder-Mead (default: none)")
     args = parser.parse_args()
-    spec = load_spec(ANATOMIC_MODEL)
+    spec = load_spec(DEFAULT_MODEL)
     x0 = current(spec)
     low, high = np.array([p[1] for p in PARAMETERS]), np.array([p[2] for p in PARAMETERS])
     value, result = penalty(spec)

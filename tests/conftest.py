@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 from acldss.knee.model import acl_deficient, load_model, with_spec
-from acldss.knee.schema import ANATOMIC_MODEL, Gravity
+from acldss.knee.schema import SPHERICAL_MODEL, Gravity
 from service import PATIENT, clinician_made_by, patient_of
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
@@ -21,7 +21,7 @@ def knee():
 
 @pytest.fixture(scope="session")
 def hanging_knee(knee):
-    """The generic knee with the shank's weight on it (supine, heel unsupported), for the
+    """The default knee with the shank's weight on it (supine, heel unsupported), for the
     tests of gravity's forces and energy."""
     gravity = Gravity(orientation="supine", vector_m_per_s2=[-9.81, 0.0, 0.0])
     return with_spec(knee, knee.spec.model_copy(update={"gravity": gravity}))
@@ -33,14 +33,10 @@ def acl_deficient_knee(knee):
 
 
 @pytest.fixture(scope="session")
-def anatomic_knee():
-    """The candidate successor of the generic knee (models/knee/anatomic.toml)."""
-    return load_model(ANATOMIC_MODEL)
-
-
-@pytest.fixture(scope="session")
-def anatomic_acl_deficient_knee(anatomic_knee):
-    return acl_deficient(anatomic_knee)
+def spherical_knee():
+    """The first round's knee (models/knee/spherical.toml: one sphere per condyle, no
+    meniscal horn), kept beside the default for comparison."""
+    return load_model(SPHERICAL_MODEL)
 
 
 @pytest.fixture(scope="session")

@@ -125,8 +125,8 @@ def test_a_cancelled_fit_stops_and_says_so(acl_deficient_knee):
 
 def test_laxity_beyond_the_model_is_refused_not_reported(knee, tmp_path):
     points = [{"force_n": f, "anterior_translation_mm": 30.0 * f / 134.0} for f in (0.0, 67.0, 89.0, 134.0)]
-    with pytest.raises(LaxityOutOfRange, match=r"laxity outside the model's range \(fit RMS [0-9.]+ mm; "
-                                               r"the knee reaches at most [0-9.]+ mm at 134 N\)"):
+    with pytest.raises(LaxityOutOfRange, match=r"laxity outside the model's range \(fit RMS [0-9.]+ mm; the knee "
+                                               r"(reaches at most [0-9.]+ mm at|gives way before) 134 N"):
         calibrate(knee.spec, Patient(height_m=1.78, mass_kg=78.3, side="right"), LachmanTest(points=points), starts=2)
     csv = tmp_path / "lax.csv"
     csv.write_text("force_n,anterior_translation_mm\n" + "".join(f"{p['force_n']},{p['anterior_translation_mm']}\n"

@@ -58,7 +58,8 @@ def test_export_osim_writes_a_model_opensim_loads(tmp_path):
     osim.initSystem()
     assert osim.getCoordinateSet().getSize() == 6
     assert sorted(p.name for p in tmp_path.glob("*.stl")) == [
-        "knee_femur_bone.stl", "knee_lateral_plateau.stl", "knee_medial_plateau.stl", "knee_tibia_bone.stl"]
+        "knee_femur_bone.stl", "knee_lateral_meniscus.stl", "knee_lateral_plateau.stl", "knee_medial_meniscus.stl",
+        "knee_medial_plateau.stl", "knee_tibia_bone.stl"]
 
 
 def test_export_osim_refuses_nonlinear_contact(tmp_path):

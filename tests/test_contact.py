@@ -75,7 +75,7 @@ def test_a_face_enters_contact_with_a_continuous_stiffness(nonlinear):
         assert (energy[0] - energy[1]) / (2 * step) == pytest.approx(face_pressure(depth, K, H, nonlinear), rel=1e-4)
 
 
-def test_a_left_knees_contact_faces_mirror_the_right_knees(anatomic_knee):
+def test_a_left_knees_contact_faces_mirror_the_right_knees(knee):
     """Every face the contact carries (plateau, its rim walls, the meniscal horn and its
     walls) has its mirror image in z on the left knee, with the same area: the walls' quads
     are split by a rule the mirror keeps, so a left knee whose condyle reaches a wall
@@ -85,7 +85,7 @@ def test_a_left_knees_contact_faces_mirror_the_right_knees(anatomic_knee):
     from acldss.knee.model import compile_model
     from scipy.spatial import cKDTree
 
-    right, left = (compile_model(personalise(anatomic_knee.spec, Patient(height_m=1.78, mass_kg=78.3, side=side)))
+    right, left = (compile_model(personalise(knee.spec, Patient(height_m=1.78, mass_kg=78.3, side=side)))
                    for side in ("right", "left"))
     distance, index = cKDTree(left.contact.centroids * [1.0, 1.0, -1.0]).query(right.contact.centroids)
     assert distance.max() < 1e-12

@@ -259,13 +259,17 @@ def test_quadriceps_must_pull_in_loading_response(walk):
 
 def test_samples_stay_within_the_vertices_intervals(trial):
     """The vertices hold the extremes: interior coordinations (hit-and-run) load no bundle
-    beyond them."""
+    beyond them, wherever every vertex holds the motion (where some are left out, and the
+    result counts them, the vertices kept no longer span the set: at 30 % of this walk six
+    of ten are, and samples reach 20 % beyond them)."""
     knee = load_model()
     body = knee.spec.reference_subject
     loads = knee_loads(trial, points=11).scaled(body.mass_kg, body.height_m)
     vertices = simulate_gait(knee, loads, muscle_bounds=False)
     sampled = simulate_gait(knee, loads, muscle_bounds=False, samples=30)
-    for a, b in zip(vertices.points, sampled.points, strict=True):
+    whole = [(a, b) for a, b in zip(vertices.points, sampled.points, strict=True) if a.left_out == 0]
+    assert len(whole) >= len(vertices.points) // 2
+    for a, b in whole:
         for name, lig in a.ligaments.items():  # forces: a slack bundle's strain is geometry alone
             slack = max(5.0, 0.03 * lig.force_max_n)
             assert b.ligaments[name].force_max_n <= lig.force_max_n + slack

@@ -110,13 +110,13 @@ def test_cli_import_writes_a_model_file_the_engine_loads(exported, tmp_path):
     assert bad.returncode == 2 and "cannot read" in bad.stderr and not (tmp_path / "x.toml").exists()
 
 
-def test_the_anatomic_knees_wraps_meniscus_facet_and_eminences_come_back(anatomic_knee, tmp_path):
-    result = import_osim(export_osim(anatomic_knee, tmp_path / "knee.osim")[0])
-    for ours, back in zip(anatomic_knee.spec.contact.compartments, result.spec.contact.compartments, strict=True):
+def test_the_knees_wraps_meniscus_facet_and_eminences_come_back(knee, tmp_path):
+    result = import_osim(export_osim(knee, tmp_path / "knee.osim")[0])
+    for ours, back in zip(knee.spec.contact.compartments, result.spec.contact.compartments, strict=True):
         assert back.plateau_dish_radius_mm == pytest.approx(ours.plateau_dish_radius_mm, rel=1e-3), ours.name
         assert (back.eminence.height_mm, back.eminence.width_mm) == pytest.approx(
             (ours.eminence.height_mm, ours.eminence.width_mm), abs=1e-3), ours.name  # float32 STL
-    medial, back_medial = anatomic_knee.spec.contact.compartments[0], result.spec.contact.compartments[0]
+    medial, back_medial = knee.spec.contact.compartments[0], result.spec.contact.compartments[0]
     assert back_medial.extension_facet.radius_mm == pytest.approx(medial.extension_facet.radius_mm)
     assert np.allclose(back_medial.extension_facet.center_mm, medial.extension_facet.center_mm)
     for key in ("arc_deg", "width_mm", "inner_height_mm", "rim_height_mm", "youngs_modulus_mpa"):
@@ -126,7 +126,7 @@ def test_the_anatomic_knees_wraps_meniscus_facet_and_eminences_come_back(anatomi
     wraps = {m.name: m.wrap for m in result.spec.muscles if m.wrap is not None}
     assert wraps.keys() == {"medial_hamstrings", "lateral_hamstrings"}
     back = compile_model(result.spec)
-    ours = lachman(anatomic_knee, 25.0, [0, 89, 134]).points
+    ours = lachman(knee, 25.0, [0, 89, 134]).points
     theirs = lachman(back, 25.0, [0, 89, 134]).points
     for a, b in zip(ours, theirs, strict=True):
         assert a.anterior_translation_mm == pytest.approx(b.anterior_translation_mm, abs=1e-2)

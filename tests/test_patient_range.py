@@ -38,10 +38,10 @@ STARTS = 4  # of the search; a calibration's default is 8 (two left the 18 mm ca
 
 
 @pytest.mark.parametrize(("laxity_mm", "height_m", "side"), CASES)
-def test_each_patient_is_planned_or_refused_in_words(anatomic_knee, laxity_mm, height_m, side):
+def test_each_patient_is_planned_or_refused_in_words(knee, laxity_mm, height_m, side):
     patient = Patient(height_m=height_m, mass_kg=24.0 * height_m ** 2, side=side)
     try:
-        result = calibrate(anatomic_knee.spec, patient, LachmanTest(points=deficient_curve(laxity_mm)),
+        result = calibrate(knee.spec, patient, LachmanTest(points=deficient_curve(laxity_mm)),
                            starts=STARTS, workers=1)
     except LaxityOutOfRange as err:
         assert laxity_mm > PLANNED_UP_TO_MM, str(err)
@@ -57,7 +57,7 @@ def test_each_patient_is_planned_or_refused_in_words(anatomic_knee, laxity_mm, h
 
 
 def test_calibration_checks_the_sweep_a_plan_runs():
-    from acldss.calibration import FLEXION_CHECK_DEG
+    from acldss.calibration.fit import FLEXION_CHECK_DEG
     from acldss.planning import SWEEP_START_DEG
 
     assert FLEXION_CHECK_DEG == SWEEP_START_DEG

@@ -11,9 +11,9 @@ from acldss.protocols.lachman import lachman
 REFERENCE = dict(height_m=1.78, mass_kg=78.3)
 
 
-@pytest.fixture(params=["knee", "anatomic_knee"])
+@pytest.fixture(params=["knee", "spherical_knee"])
 def either_knee(request):
-    """The generic knee, and the anatomic knee with its wraps, meniscal horn and facet."""
+    """The default knee with its wraps, meniscal horn and facet, and the spherical knee."""
     return request.getfixturevalue(request.param)
 
 

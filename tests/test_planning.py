@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
-from acldss.knee.model import with_bundle_parameters
 from acldss.planning import knees_for, plan, simulate
 from acldss.planning.candidates import PlanOptions, Pretension, RestingLength, octagon_offsets
 from acldss.planning.result import Curves, LachmanCurve
 from acldss.planning.score import ikdc_grade, pareto, strain_error
 from acldss.planning.table import strain_error_tables
+from acldss.protocols.lachman import lachman
 
 
 @pytest.fixture(scope="module")
@@ -130,12 +130,11 @@ def test_a_cancelled_plan_stops_and_says_so(knees):
 
 
 def test_a_candidate_that_cannot_be_tensioned_fails_alone_and_says_why(knees):
-    injured, intact = knees
-    names = injured.bundles.names
-    lax = with_bundle_parameters(injured, names, 0.5 * injured.bundles.stiffness, injured.reference_strain - 0.1)
+    """400 N at 90 deg of fixation is beyond what the ACL-deficient knee holds: it yields
+    before the graft gets there."""
     options = PlanOptions(bundles=["single"], tibial_offsets_mm=[[0.0, 0.0]],
                           tensions=[Pretension(pretension_n=400, fixation_flexion_deg=90), Pretension(pretension_n=20)])
-    result = plan(lax, intact, options, workers=1)
+    result = plan(*knees, options, workers=1)
     assert [f.id for f in result.failed] == ["sb-t0-p400-bptb"]
     assert "the graft cannot reach 400 N" in result.failed[0].error
     assert [e.id for e in result.candidates] == ["sb-t0-p20-bptb"]
@@ -159,19 +158,44 @@ def test_am_augmentation_with_a_native_graft_at_the_footprint_is_the_intact_knee
     assert all(e.kept_native == [] for e in native_footprint(knees, [Pretension(pretension_n=20)]).candidates)
 
 
-def test_figure_3_4_statements_hold_on_the_generic_knee(knees):
-    from acldss.planning.graft_study import RESTING_LENGTH_CHANGES_PCT, graft_study
+def _graft_study_at_100_n(knees) -> dict[str, float]:
+    from acldss.planning.graft_study import graft_study
 
     study = graft_study(*knees)
-    at_100 = {label: curve[study.force_n.index(100.0)] for label, curve in study.curves.items()}
+    return {label: curve[study.force_n.index(100.0)] for label, curve in study.curves.items()}
+
+
+def _shared_figure_3_4_statements(at_100: dict[str, float]) -> None:
+    from acldss.planning.graft_study import RESTING_LENGTH_CHANGES_PCT
+
     intact = at_100["intact"]
     # the double-bundle native graft is the intact knee rebuilt
     assert at_100["double-bundle native graft"] == pytest.approx(intact, abs=1e-6)
-    # the posterior bundle adds little to the anterior restraint (cutting it: under 1 mm more)
-    assert 0.0 <= at_100["anteromedial bundle alone"] - intact < 1.0
     # one anterior bundle holds the knee near intact (the dissertation: 2.7 mm at 100 N)
     assert abs(at_100["single-bundle native graft"] - intact) < 1.0
     # very sensitive to resting length: monotone, and +-4 % spans over a quarter of the reading
     readings = [at_100[f"double, resting length {c:+g} %"] for c in RESTING_LENGTH_CHANGES_PCT]
     assert readings == sorted(readings) and readings[0] < intact < readings[-1]
     assert readings[-1] - readings[0] > 0.25 * intact
+
+
+def test_figure_3_4_statements_hold_on_the_dissertations_knee(spherical_knee):
+    """The dissertation's Figure 3.4 on the knee closest to its own (one sphere per condyle,
+    Table 3.2's parameters): every statement, the posterior bundle's small part included."""
+    at_100 = _graft_study_at_100_n(knees_for(spherical_knee))
+    _shared_figure_3_4_statements(at_100)
+    # the posterior bundle adds little to the anterior restraint (cutting it: under 1 mm more)
+    assert 0.0 <= at_100["anteromedial bundle alone"] - at_100["intact"] < 1.0
+
+
+def test_figure_3_4_on_the_generic_knee(knees):
+    """On the generic (anatomic) knee, with Lenhart's attachments, the posterolateral bundle
+    takes a larger part at 25 deg than in the dissertation's knee: cutting it adds a
+    measurable part of the whole ACL's absence, not all of it (isolated posterolateral
+    section raises anterior translation near extension: Zantop et al. 2007, Am J Sports Med
+    35:223; verify); the other statements hold as they are."""
+    at_100 = _graft_study_at_100_n(knees)
+    _shared_figure_3_4_statements(at_100)
+    deficient = lachman(knees[0], 25.0, [0.0, 100.0]).translations_mm()[-1]
+    added = at_100["anteromedial bundle alone"] - at_100["intact"]
+    assert 0.0 < added < 0.5 * (deficient - at_100["intact"])

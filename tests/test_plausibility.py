@@ -11,12 +11,12 @@ from acldss.protocols.lachman import lachman
 from acldss.protocols.plausibility import PUBLISHED, figures, holds
 
 MISSED = {"acl_share_90deg": "at 90 deg the PCL, tight in passive flexion on this geometry, unloads as the tibia "
-                             "moves forward and takes a third of the load: the ACL's share is about 0.66, not >= 0.8"}
+                             "moves forward and takes a third of the load: the ACL's share is about 0.64, not >= 0.8"}
 
 
 @pytest.fixture(scope="module")
-def result(anatomic_knee):
-    return figures(anatomic_knee)
+def result(knee):
+    return figures(knee)
 
 
 @pytest.mark.parametrize("key", [k for k in PUBLISHED if k not in MISSED])
@@ -31,8 +31,8 @@ def test_figures_the_model_does_not_yet_meet(result, key):
 
 
 @pytest.fixture(scope="module")
-def flexion_sweep(anatomic_knee):
-    return {p.flexion_deg: p for p in passive_flexion(anatomic_knee, 90.0, 0.0, 1.0).points}
+def flexion_sweep(knee):
+    return {p.flexion_deg: p for p in passive_flexion(knee, 90.0, 0.0, 1.0).points}
 
 
 def strain(point, bundle):
@@ -55,45 +55,44 @@ def test_pcl_strain_rises_with_flexion(flexion_sweep):
     assert pcl[90.0] > pcl[45.0] > pcl[0.0]
 
 
-def test_screw_home_comes_from_the_extension_facet(anatomic_knee):
+def test_screw_home_comes_from_the_extension_facet(knee):
     """Without the medial extension facet (one sphere per condyle) the last 30 deg of
     extension bring no external rotation of at least 3 deg."""
     from acldss.knee.model import with_spec
 
-    data = anatomic_knee.spec.model_dump()
+    data = knee.spec.model_dump()
     data["contact"]["compartments"][0]["extension_facet"] = None
-    spheres = with_spec(anatomic_knee, type(anatomic_knee.spec).model_validate(data))
+    spheres = with_spec(knee, type(knee.spec).model_validate(data))
     sweep = {p.flexion_deg: p.internal_rotation_deg for p in passive_flexion(spheres, 30.0, 0.0, 1.0).points}
     assert sweep[30.0] - sweep[0.0] < 3.0
 
 
-def test_the_eminence_keeps_a_knee_with_a_slack_lcl_on_its_plateaus(anatomic_knee):
+def test_a_knee_with_a_slack_lcl_stays_on_its_plateaus(knee):
     """An ACL-deficient knee whose LCL is 30 % slack (as a fit to a very lax patient may
     leave it) flexes from 90 deg to extension with each condyle's centre over its own
-    plateau; without the eminences the same knee finds no stable pose on the way."""
-    from acldss.knee.errors import ConvergenceError
+    plateau, held there by the eminences and the meniscal horns (with the eminences alone,
+    before the lateral horn, it was the eminences that kept it from sliding 18 mm off)."""
     from acldss.knee.kinematics import tibia_pose
     from acldss.knee.model import with_spec
     from acldss.protocols.flexion import flexion_poses
 
-    data = anatomic_knee.spec.model_dump()
+    data = knee.spec.model_dump()
     next(b for b in data["ligaments"] if b["name"] == "LCL")["reference_strain"] = -0.3
-    slack = acl_deficient(with_spec(anatomic_knee, type(anatomic_knee.spec).model_validate(data)))
-    _, poses = flexion_poses(slack, 90.0, 0.0, 5.0)
-    pose = tibia_pose(poses)
-    for c in slack.spec.contact.compartments:
-        centre = np.einsum("bji,bj->bi", pose.R, np.array(c.condyle_center_mm) * 1e-3 - pose.p) * 1e3
-        assert np.all(np.abs(centre[:, 2] - c.plateau_center_mm[2]) < c.plateau_ml_mm / 2), c.name
-    for c in data["contact"]["compartments"]:
-        c["eminence"] = None
-    flat = acl_deficient(with_spec(anatomic_knee, type(anatomic_knee.spec).model_validate(data)))
-    with pytest.raises(ConvergenceError):
-        flexion_poses(flat, 90.0, 0.0, 5.0)
+    for eminence in (True, False):
+        if not eminence:
+            for c in data["contact"]["compartments"]:
+                c["eminence"] = None
+        slack = acl_deficient(with_spec(knee, type(knee.spec).model_validate(data)))
+        _, poses = flexion_poses(slack, 90.0, 0.0, 5.0)
+        pose = tibia_pose(poses)
+        for c in slack.spec.contact.compartments:
+            centre = np.einsum("bji,bj->bi", pose.R, np.array(c.condyle_center_mm) * 1e-3 - pose.p) * 1e3
+            assert np.all(np.abs(centre[:, 2] - c.plateau_center_mm[2]) < c.plateau_ml_mm / 2), (c.name, eminence)
 
 
-def test_a_guarding_patient_reads_less_laxity(anatomic_knee):
+def test_a_guarding_patient_reads_less_laxity(knee):
     # hamstring co-contraction restrains anterior drawer (Li et al. 1999; verify)
-    deficient = acl_deficient(anatomic_knee)
+    deficient = acl_deficient(knee)
     relaxed = lachman(deficient, 25.0, [0, 134]).points[-1].anterior_translation_mm
     guarding = lachman(deficient, 25.0, [0, 134], tone="guarding").points[-1].anterior_translation_mm
     assert guarding < relaxed - 1.0

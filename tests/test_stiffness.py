@@ -16,9 +16,9 @@ from acldss.protocols.lachman import lachman_load
 STEP = np.array([1e-7, 1e-7, 1e-7, 1e-6, 1e-6, 1e-6])  # m, rad
 
 
-@pytest.fixture(scope="module", params=["generic", "anatomic"])
+@pytest.fixture(scope="module", params=["anatomic", "spherical"])
 def knee(request):
-    return load_model(None if request.param == "generic" else f"models/knee/{request.param}.toml")
+    return load_model(f"models/knee/{request.param}.toml")
 
 
 def central_difference(model, q, load, step=STEP):

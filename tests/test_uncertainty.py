@@ -10,7 +10,7 @@ import pytest
 from acldss.calibration import calibrate
 from acldss.calibration.inputs import Examination, LachmanTest, Patient
 from acldss.knee.model import compile_model
-from acldss.knee.schema import dumps_spec, loads_spec
+from acldss.knee.schema import MENISCUS_PARAMETER, dumps_spec, loads_spec
 from acldss.planning.candidates import PlanOptions, Pretension
 from acldss.planning.uncertainty import plan_under_uncertainty
 from acldss.protocols.lachman import lachman
@@ -45,7 +45,9 @@ def test_the_calibrated_knee_carries_its_posterior(calibrated):
     injured, twin = calibrated
     posterior = injured.spec.provenance.posterior
     covariance = np.array(posterior.covariance)
-    assert len(posterior.parameters) == 2 * len(injured.bundles.names) == covariance.shape[0]
+    # every bundle's stiffness and reference strain, and the meniscal horns' modulus
+    assert len(posterior.parameters) == 2 * len(injured.bundles.names) + 1 == covariance.shape[0]
+    assert posterior.parameters[-1] == MENISCUS_PARAMETER
     assert np.allclose(covariance, covariance.T) and np.all(np.linalg.eigvalsh(covariance) > 0)
     assert twin.spec.provenance.posterior is None  # the personalised generic twin was not fitted
 

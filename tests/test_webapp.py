@@ -123,8 +123,20 @@ def test_from_log_in_to_plan_result(service, page):
     heat = plot_data(page, "heatmap-plot")[0]
     assert len(heat["z"]) == 9 and len(heat["z"][0]) == 11
     assert best["strain_error"]["aMCL"] in [row[4] for row in heat["z"]]
-    low, high = best["activities"]["gait"]["peak_graft_strain_interval"]  # the measured walk's
-    assert page.text_content("#ranking-table tbody tr:first-child .gait-cell") == f"{low * 100:.1f}–{high * 100:.1f} %"
+    # the measured walk's interval where the candidate walked, the schematic sweep's peak said so where not
+    rows = {r.get_attribute("data-id"): r for r in page.query_selector_all("#ranking-table tbody tr")}
+    walked = [c for c in plan["candidates"] if c["activities"]["gait"]["measured"]]
+    assert walked
+    if len(walked) < len(plan["candidates"]):
+        assert "candidates found no pose under the walk's loads" in plan["gait_note"]
+    for candidate in (best, walked[0]):
+        gait = candidate["activities"]["gait"]
+        shown = rows[candidate["id"]].query_selector(".gait-cell").text_content()
+        if gait["measured"]:
+            low, high = gait["peak_graft_strain_interval"]
+            assert shown == f"{low * 100:.1f}–{high * 100:.1f} %"
+        else:
+            assert shown == f"{gait['peak_graft_strain'] * 100:.1f} % (schematic)"
     shot(page, "plan")
 
     page.click("#ranking-table th:nth-child(3) button")  # sort by strain error, then reverse

@@ -77,11 +77,11 @@ def test_a_wrap_needs_one_femur_to_tibia_segment():
                optimal_fiber_length_mm=50, tendon_slack_length_mm=200, pennation_deg=0)
 
 
-def test_hamstrings_flex_the_knee_and_pull_the_tibia_posteriorly_at_every_angle(anatomic_knee):
+def test_hamstrings_flex_the_knee_and_pull_the_tibia_posteriorly_at_every_angle(knee):
     """Moment arms against Herzog & Read 1993 (J Anat 182:213) and Buford et al. 1997
     (IEEE Trans Rehabil Eng 5:367): hamstring flexion moment arms of about 15-30 mm near
     extension rising to 30-50 mm at 50-90 deg of flexion (ranges as recalled; verify)."""
-    knee = anatomic_knee
+    knee = knee
     n = knee.n_bundles
     hamstrings = [n + knee.muscles.names.index(m) for m in ("medial_hamstrings", "lateral_hamstrings")]
     q, previous, arms = equilibrium.unloaded_pose(knee, 0.0), 0.0, {}

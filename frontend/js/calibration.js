@@ -30,10 +30,16 @@ export function calibrationSection(id) {
       return p ? h("span", { class: "sd" }, ` ± ${p.sd.toFixed(digits)}`) : "";
     };
     const bundles = { ...c.parameters, ...(c.intact_twin?.parameters || {}) };
+    const rows = Object.entries(bundles).map(([name, p]) => h("tr", {}, h("td", {}, name),
+      h("td", {}, p.stiffness_n.toFixed(0), sd(`${name}.stiffness_n`, 0), flag(`${name}.stiffness_n`)),
+      h("td", {}, p.reference_strain.toFixed(3), sd(`${name}.reference_strain`, 3), flag(`${name}.reference_strain`))));
+    if (c.meniscus) {  // the meniscal horns' one fitted modulus, a parameter like the bundles'
+      const key = "meniscus.youngs_modulus_mpa";
+      rows.push(h("tr", { id: "meniscus-row" }, h("td", {}, "meniscal horns"),
+        h("td", {}, `${c.meniscus.youngs_modulus_mpa.toFixed(1)} MPa (Young's modulus)`, sd(key, 1), flag(key)), h("td", {}, "—")));
+    }
     const table = h("table", { id: "parameter-table" }, h("thead", {}, h("tr", {}, ["Bundle", "Stiffness (N per unit strain)", "Reference strain"].map((t) => h("th", {}, t)))),
-      h("tbody", {}, Object.entries(bundles).map(([name, p]) => h("tr", {}, h("td", {}, name),
-        h("td", {}, p.stiffness_n.toFixed(0), sd(`${name}.stiffness_n`, 0), flag(`${name}.stiffness_n`)),
-        h("td", {}, p.reference_strain.toFixed(3), sd(`${name}.reference_strain`, 3), flag(`${name}.reference_strain`))))));
+      h("tbody", {}, rows));
     const unit = (u) => (u === "deg" ? "°" : " mm");
     const tests = h("table", { id: "test-fit-table" }, h("thead", {}, h("tr", {}, ["Test", "Knee", "Flexion", "Fit RMS", "Assumed noise"].map((t) => h("th", {}, t)))),
       h("tbody", {}, (c.tests || []).map((t) => h("tr", { "data-kind": t.kind, "data-knee": t.knee }, h("td", {}, EXAM_KINDS[t.kind]?.label || t.kind), h("td", {}, t.knee),

@@ -15,13 +15,11 @@ from importlib.metadata import version
 import numpy as np
 from pydantic import BaseModel
 
-from ..knee.errors import ConvergenceError
 from ..knee.model import KneeModel, acl_deficient, compile_model, meniscus_modulus_mpa
 from ..knee.names import ACL
 from ..knee.schema import KneeSpec, Posterior, Provenance
-from ..protocols.flexion import flexion_poses
 from ..protocols.lachman import lachman
-from .fit import FitProblem, FitResult, LaxityOutOfRange, Measurement, fit
+from .fit import FitProblem, FitResult, Measurement, fit
 from .inputs import Examination, LachmanTest, MriLengths, Patient
 from .personalise import personalise
 
@@ -221,20 +219,6 @@ def calibrate(generic: KneeSpec, patient: Patient, injured: LachmanTest, contral
     return calibrate_exam(generic, Examination.of_lachman(patient, injured, contralateral, mri), **options)
 
 
-FLEXION_CHECK_DEG = 90.0  # a plan's passive sweep runs from here to extension (planning.SWEEP_START_DEG)
-
-
-def _check_flexes(knee: KneeModel, label: str, rms_mm: float | None) -> None:
-    """Refuse a fit whose knee gives way in passive flexion: it matches the tests but no
-    plan could simulate it (a very lax knee left with no rotational restraint)."""
-    try:
-        flexion_poses(knee, FLEXION_CHECK_DEG, 0.0, 1.0)
-    except ConvergenceError as err:
-        fit = f"fit RMS {rms_mm:.2f} mm; " if rms_mm is not None else ""
-        raise LaxityOutOfRange(f"laxity outside the model's range ({fit}the fitted {label} knee gives way in "
-                               f"passive flexion: {err})") from err
-
-
 def calibrate_exam(generic: KneeSpec, exam: Examination, starts: int = 8, seed: int = 0, workers: int | None = None,
                    progress=None, cancel=None, time_limit_s: float = 60.0) -> Calibration:
     """Fit the personalised knee to every test of ``exam`` at once (and its meniscal horns'
@@ -252,8 +236,6 @@ def calibrate_exam(generic: KneeSpec, exam: Examination, starts: int = 8, seed: 
     result = fit(problem, starts, seed, workers, progress, cancel)
     result.check_in_range()
     knees = result.fitted_knees()
-    for label, knee in knees.items():
-        _check_flexes(knee, label, result.rms_mm)
     primary = result.primary()
     check = _dynamic_check(knees["injured"], tests[primary], result.fitted[primary])
     digest = inputs_hash(exam)

@@ -4,7 +4,8 @@ test of both knees), from several starts.
 Each parameter is searched in the unit interval: stiffness log-uniformly over 0.5-2 x its
 value in the personalised knee (Table 3.2, scaled), reference strain linearly over
 -0.40...0.15 (a box that holds every bundle of the generic knee, whose strains run from
--0.25 to +0.06, with room on both sides).  scipy's bounded trust-region least squares
+-0.25 to +0.06, with room on both sides), and where the knee has meniscal horns their one
+Young's modulus log-uniformly over 0.25-4 x the model's.  scipy's bounded trust-region least squares
 ('trf') minimises eq. 3.7, the sum of squared differences between the simulated
 (quasi-static) and measured readings of every test, each weighted by its device's assumed
 noise (``Measurement.weight``: residuals in units of a KT-1000's 0.3 mm, so a Lachman-only
@@ -50,8 +51,9 @@ from scipy.stats import qmc
 
 from ..knee.equilibrium import ConvergenceError
 from ..knee.model import KneeModel, meniscus_modulus_mpa, with_bundle_parameters, with_meniscus_modulus
-from ..knee.schema import Posterior
+from ..knee.schema import MENISCUS_PARAMETER, Posterior
 from ..parallel import Cancelled, process_context
+from ..protocols.flexion import flexion_poses
 from ..protocols.lachman import anterior_translation_mm, lachman_poses
 from ..protocols.stress import TESTS, StressTest, stress_poses
 from .sensitivity import curve_sensitivities
@@ -69,7 +71,6 @@ TOLERANCE_STRAIN = 0.15
 # the meniscal horn's modulus: log-uniform over 0.25-4 x the model's (its elastic-foundation
 # stiffness is a lumped assumption, so the range is wide), identified within 15 % like a stiffness
 MENISCUS_FACTORS = (0.25, 4.0)
-MENISCUS_PARAMETER = "meniscus.youngs_modulus_mpa"
 TOLERANCE_MENISCUS = np.log(1.15) / np.log(MENISCUS_FACTORS[1] / MENISCUS_FACTORS[0])
 
 
@@ -381,17 +382,31 @@ class FitResult:
     def __post_init__(self):
         """The best start whose knee holds every test simulated afresh (from each test's
         unloaded pose, by load continuation): a search's warm-started solve can land on a
-        pose past a limit point that the test itself never reaches."""
+        pose past a limit point that the test itself never reaches; and whose knees hold the
+        plans' passive sweep (``FLEXION_CHECK_DEG`` to extension: a very lax fit can match
+        the tests yet leave no rotational restraint, and no plan could simulate it).  A
+        start that fits within MAX_RMS_MM off the search's bounds is preferred to a better
+        objective on a bound: the two are local optima of one search, and only the first
+        represents the patient (``check_in_range``)."""
         finished = sorted((s for s in self.starts if np.isfinite(s.objective)), key=lambda s: s.objective)
         if not finished:
             raise LaxityOutOfRange("laxity outside the model's range (no start of the fit gave a knee that holds "
                                    "these tests)")
+        held, gave_way = None, None
         for start in finished:
             curves = ExamSimulator(self.problem).curves(start.u)
-            if curves is not None:
+            if curves is None:
+                continue
+            if (gave_way := _gives_way_in_flexion(self.problem.knees(start.u))) is not None:
+                continue
+            held = held or (start, curves)
+            if not _bound_names(self.problem, start.u) and _weighted_rms(self.problem, curves) <= MAX_RMS_MM:
                 self.best, self.fitted = start, curves
                 return
-        raise LaxityOutOfRange(self._gives_way(finished[0]))
+        if held is None:
+            raise LaxityOutOfRange(f"laxity outside the model's range ({gave_way})" if gave_way
+                                   else self._gives_way(finished[0]))
+        self.best, self.fitted = held
 
     def _gives_way(self, start: StartResult) -> str:
         """The refusal of a fit whose every start's knee gives way along a test: the search's
@@ -424,11 +439,10 @@ class FitResult:
     @property
     def weighted_rms(self) -> float:
         """Over every reading, in reference millimetres (``Measurement.weight``)."""
-        return float(np.sqrt(np.mean(self._weighted_misfits() ** 2)))
+        return _weighted_rms(self.problem, self.fitted)
 
     def _weighted_misfits(self) -> np.ndarray:
-        return np.concatenate([(c - np.array(m.measured)) * m.weight
-                               for c, m in zip(self.fitted, self.problem.tests, strict=True)])
+        return _weighted_misfits(self.problem, self.fitted)
 
     @property
     def near_optimal(self) -> list[StartResult]:
@@ -518,8 +532,7 @@ class FitResult:
 
     @property
     def on_bound(self) -> list[str]:
-        u = self.best.u
-        return [name for name, x in zip(self.problem.names, u, strict=True) if x < ON_BOUND_U or x > 1.0 - ON_BOUND_U]
+        return _bound_names(self.problem, self.best.u)
 
     def primary(self) -> int:
         """The index of the injured knee's first Lachman or anterior drawer."""
@@ -537,13 +550,39 @@ class FitResult:
             return
         i = self.primary()
         test = self.problem.tests[i]
-        lax = float(np.mean(np.array(test.measured) - self.fitted[i])) >= 0.0
+        lax = test.measured[-1] >= self.fitted[i][-1]  # at the top of the curve, where the reach is read
         reach = _translation_at(self.fitted_knee(), test.flexion_deg, RANGE_FORCE_N)
         where = "at most" if lax else "at least"
         said = "cannot be simulated" if reach is None else f"{where} {reach:.1f} mm"
         rms = f"fit RMS {self.rms_mm:.2f} mm" + (f", {self.rms_deg:.2f} deg" if self.rms_deg is not None else "")
         raise LaxityOutOfRange(f"laxity outside the model's range ({rms}; the knee reaches {said} at "
                                f"{RANGE_FORCE_N:g} N)" + (f"; on the search bound: {', '.join(bound)}" if bound else ""))
+
+
+FLEXION_CHECK_DEG = 90.0  # a plan's passive sweep runs from here to extension (planning.SWEEP_START_DEG)
+
+
+def _gives_way_in_flexion(knees: dict[str, KneeModel]) -> str | None:
+    """Why one of the knees cannot be flexed from FLEXION_CHECK_DEG to extension, or None."""
+    for label, knee in knees.items():
+        try:
+            flexion_poses(knee, FLEXION_CHECK_DEG, 0.0, 1.0)
+        except ConvergenceError as err:
+            return f"the fitted {label} knee gives way in passive flexion: {err}"
+    return None
+
+
+def _weighted_misfits(problem: FitProblem, curves: list[np.ndarray]) -> np.ndarray:
+    return np.concatenate([(c - np.array(m.measured)) * m.weight for c, m in zip(curves, problem.tests, strict=True)])
+
+
+def _weighted_rms(problem: FitProblem, curves: list[np.ndarray]) -> float:
+    return float(np.sqrt(np.mean(_weighted_misfits(problem, curves) ** 2)))
+
+
+def _bound_names(problem: FitProblem, u: np.ndarray) -> list[str]:
+    """The search coordinates of ``u`` that sit on their bounds."""
+    return [name for name, x in zip(problem.names, u, strict=True) if x < ON_BOUND_U or x > 1.0 - ON_BOUND_U]
 
 
 POSTERIOR_METHOD = ("Laplace at the optimum (eq. 3.7 summed over the tests with the prior; each reading weighted by "

@@ -48,7 +48,41 @@ def solve(model: KneeModel, q0, load: ExternalLoad | None = None, free=FREE_BUT_
     except _Stalled as stall:
         if not settle:
             raise
-        return _iterate(model, _settled(model, stall.q, load, list(free)), load, free, max_iter)
+        try:
+            return _iterate(model, _settled(model, stall.q, load, list(free)), load, free, max_iter)
+        except _Stalled as again:
+            return _past_fold(model, again, load, free, max_iter)
+        except ConvergenceError:  # the dynamics ran off (out of the joint's range): seek the snap from the stall
+            return _past_fold(model, stall, load, free, max_iter)
+
+
+SOFT_STIFFNESS = 100.0  # N/m of the symmetrised stiffness, rotations as lever-metres (0.04 N m/rad): a fold
+FOLD_STEPS = (0.5, 1.0, 2.0, 4.0, 8.0)  # mm (a rotation as arc at LEVER_M) along the soft mode to seek a snap
+
+
+def _past_fold(model: KneeModel, stall: _Stalled, load: ExternalLoad | None, free, max_iter: int) -> np.ndarray:
+    """Where the knee stalls on a fold (a soft mode with next to no stiffness, the residual
+    force still pushing along it: the branch it followed has ended), the pose it snaps to,
+    sought along the mode in the direction the residual pushes, at growing distances.  The
+    damped dynamics cannot find it: with no stiffness the knee drifts too slowly to leave."""
+    index, weight, _, _ = _free_arrays(tuple(free))
+    ws = StiffnessWorkspace.of(model)
+    tau, jac = ws.evaluate(stall.q, load)
+    scaled = jac[np.ix_(index, index)] * np.outer(weight, weight)  # N/m, rotations as lever-metres
+    values, vectors = np.linalg.eigh(0.5 * (scaled + scaled.T))
+    if values[-1] < -SOFT_STIFFNESS:
+        raise stall
+    mode = vectors[:, -1] * weight  # in the coordinates' own units
+    mode *= np.sign(tau[index] @ mode) or 1.0
+    mode /= np.abs(mode / weight).max()
+    for step_mm in FOLD_STEPS:
+        q = np.array(stall.q, dtype=float)
+        q[index] += step_mm * 1e-3 * mode
+        try:
+            return _iterate(model, q, load, free, max_iter)
+        except ConvergenceError:
+            continue
+    raise stall
 
 
 class _Stalled(ConvergenceError):

@@ -279,11 +279,14 @@ class Gravity(SpecPart):
     vector_m_per_s2: Vec3 = Field(description="gravity in the femur frame")
 
 
+MENISCUS_PARAMETER = "meniscus.youngs_modulus_mpa"  # a posterior's name for the horns' fitted modulus
+
+
 class Posterior(SpecPart):
     """What the calibration leaves uncertain: a Gaussian over the fitted bundles'
     (ln stiffness, reference strain), in ``parameters``' order (``"aPCL.stiffness_n"``,
-    ..., then the reference strains, then ``"meniscus.youngs_modulus_mpa"``'s logarithm
-    where the horns were fitted), about the model's own values."""
+    ..., then the reference strains, then ``MENISCUS_PARAMETER``'s logarithm where the
+    horns were fitted), about the model's own values."""
 
     method: str = Field(description="how it was obtained, e.g. Laplace at the optimum")
     parameters: list[str]
@@ -365,9 +368,10 @@ def load_spec(path: str | Path) -> KneeSpec:
     return parse_spec(data, str(path))
 
 
-DEFAULT_MODEL = Path(__file__).resolve().parents[3] / "models" / "knee" / "generic.toml"
-# the candidate successor of the generic knee (issue 14): it plans, but the suite does not yet run on it
-ANATOMIC_MODEL = DEFAULT_MODEL.with_name("anatomic.toml")
+# the generic knee every patient's is personalised from (the API's and CLI's "generic" model)
+DEFAULT_MODEL = Path(__file__).resolve().parents[3] / "models" / "knee" / "anatomic.toml"
+# the first round's knee (one sphere per condyle, no meniscal horn), kept for comparison
+SPHERICAL_MODEL = DEFAULT_MODEL.with_name("spherical.toml")
 
 
 def _without_none(value):

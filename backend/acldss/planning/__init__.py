@@ -76,7 +76,13 @@ def _simulate_candidate(task) -> Curves | str:
     if cache is not None and (hit := cache.get(key)) is not None:
         return Curves.model_validate(hit)
     try:
-        curves = simulate(reconstructed(injured, intact, candidate), flexion, gait)
+        knee = reconstructed(injured, intact, candidate)
+        try:
+            curves = simulate(knee, flexion, gait)
+        except ConvergenceError:
+            if gait is None:
+                raise
+            return simulate(knee, flexion)  # no pose under the walk's loads: schematic gait, said in the plan
     except ConvergenceError as err:
         return f"did not converge: {err}"  # said, not cached, never scored
     except Exception as err:  # noqa: BLE001 - one candidate never ends the plan; the reason is kept
@@ -172,6 +178,12 @@ def plan(injured: KneeModel, intact: KneeModel, options: PlanOptions | None = No
     simulated = [(c, r) for c, r in zip(candidates, results, strict=True) if not isinstance(r, str)]
     if not simulated:
         raise ConvergenceError("no candidate could be simulated: " + "; ".join(f.error for f in failed[:3]))
+    walked_off = [c.id for c, r in simulated if loads is not None and r.gait is None]
+    if walked_off:  # each says so itself too: its activities' gait is not measured
+        gait_note = ((gait_note + "; ") if gait_note else "") + (
+            f"{len(walked_off)} of {len(simulated)} candidates found no pose under the walk's loads "
+            f"({', '.join(walked_off[:4])}{', ...' if len(walked_off) > 4 else ''}): their gait column is the "
+            "schematic sweep")
     entries, common = _ranked([c for c, _ in simulated], [r for _, r in simulated], reference, intact.spec)
     injured_entry = _assess(deficient, reference, [], missing_as_zero=True)
     injured_entry.strain_error["total"] = sum(v for v in injured_entry.strain_error.values() if v is not None)

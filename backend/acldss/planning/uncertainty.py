@@ -8,7 +8,8 @@ the intact twin was fitted with it (a contralateral test: one joint fit of both 
 one draw from the twin's joint posterior gives both knees their shared bundles and the
 twin its ACL, so the two stay one patient's; a twin without a posterior (the
 personalised generic knee) is the same in every sample.  A
-candidate that cannot be simulated in a sample ranks last there and has no laxity.
+candidate that cannot be simulated in a sample ranks last there and has no laxity; a drawn
+knee that cannot be simulated at all (it gives way in passive flexion) is drawn again.
 Percentiles are the 5th and 95th over the samples.
 """
 
@@ -16,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..calibration.fit import MENISCUS_PARAMETER
+from ..knee.errors import ConvergenceError
 from ..knee.model import KneeModel, meniscus_modulus_mpa, with_bundle_parameters, with_meniscus_modulus
-from ..knee.schema import MAX_REFERENCE_STRAIN
+from ..knee.schema import MAX_REFERENCE_STRAIN, MENISCUS_PARAMETER
 from ..parallel import Cancelled
 from . import plan
 from .candidates import PlanOptions
@@ -73,6 +74,24 @@ def sample_knees(injured: KneeModel, intact: KneeModel, rng: np.random.Generator
             intact if twin is None else _with(intact, _draw(intact, rng)))
 
 
+MAX_REDRAWS = 3  # per sample: knees that give way are outside what the calibration can mean
+
+
+def _planned_draw(injured: KneeModel, intact: KneeModel, options: PlanOptions, workers, rng) -> tuple[PlanResult, int]:
+    """The plan on one draw of the two knees, and how many draws before it gave way (a
+    knee with no passive flexion path: the posterior's Gaussian reaches parameter sets no
+    knee has, and the samples are of the posterior among knees that stand)."""
+    attempt = 0
+    while True:
+        try:
+            return plan(*sample_knees(injured, intact, rng), options, workers), attempt
+        except ConvergenceError as err:
+            if attempt == MAX_REDRAWS:
+                raise ConvergenceError(f"{MAX_REDRAWS + 1} knees drawn in a row from the calibration's posterior gave "
+                                       f"way ({err}): its uncertainty is too wide to plan over") from err
+            attempt += 1
+
+
 def plan_under_uncertainty(injured: KneeModel, intact: KneeModel, options: PlanOptions | None = None,
                            samples: int = 32, seed: int = 0, workers: int | None = None, progress=None,
                            cancel=None, gait=None) -> PlanResult:
@@ -88,10 +107,12 @@ def plan_under_uncertainty(injured: KneeModel, intact: KneeModel, options: PlanO
     ranks = np.full((samples, len(ids)), len(ids), dtype=int)  # a candidate not simulated ranks last
     laxity = np.full((samples, len(ids)), np.nan)
     column = {cid: j for j, cid in enumerate(ids)}
+    redrawn = 0
     for s in range(samples):
         if cancel is not None and cancel():
             raise Cancelled(f"cancelled with {samples - s} of {samples} samples unfinished")
-        drawn = plan(*sample_knees(injured, intact, rng), nominal.options, workers)
+        drawn, gave_way = _planned_draw(injured, intact, nominal.options, workers, rng)
+        redrawn += gave_way
         # ranked among the nominal plan's candidates, so that exactly one is first in each sample
         for rank, e in enumerate((e for e in drawn.candidates if e.id in column), start=1):
             ranks[s, column[e.id]] = rank
@@ -108,7 +129,8 @@ def plan_under_uncertainty(injured: KneeModel, intact: KneeModel, options: PlanO
     top = max(nominal.candidates, key=lambda e: e.p_best)
     clearly = top.p_best >= CLEARLY_BEST
     method = ("posterior samples of the calibrated knee" + ("" if injured.spec.provenance and
-              injured.spec.provenance.posterior else " (it has no posterior: every sample is the same knee)"))
+              injured.spec.provenance.posterior else " (it has no posterior: every sample is the same knee)")
+              + (f"; {redrawn} drawn knees gave way in passive flexion and were drawn again" if redrawn else ""))
     nominal.uncertainty = Uncertainty(
         samples=samples, method=method, clearly_best=clearly,
         summary=(f"{top.id} ranks first in {top.p_best * 100:.0f} % of {samples} knees drawn from the calibration's "
