@@ -64,7 +64,7 @@ def main():
     print(f"  per evaluation, one core                 {s.elapsed_s / s.evaluations * 1e3 * 2:.1f} ms "
           "(six-level quasi-static Lachman, warm-started)")
     print(f"  fit RMS {s.rms_mm:.3f} mm; near-optimal starts {s.near_optimal}; "
-          f"unidentifiable {len(s.unidentifiable)} of {2 * len(s.parameters)}")
+          f"unidentifiable {len(s.unidentifiable)} of {len(s.identifiable) + len(s.unidentifiable)}")
     print(f"  dynamic check at the optimum: max difference {s.dynamic_check.max_difference_mm:.3f} mm")
     exams(knee, args)
 
