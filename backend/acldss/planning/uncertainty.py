@@ -78,9 +78,9 @@ MAX_REDRAWS = 3  # per sample: knees that give way are outside what the calibrat
 
 
 def _planned_draw(injured: KneeModel, intact: KneeModel, options: PlanOptions, workers, rng) -> tuple[PlanResult, int]:
-    """The plan on one draw of the two knees, and how many draws before it gave way (a
-    knee with no passive flexion path: the posterior's Gaussian reaches parameter sets no
-    knee has, and the samples are of the posterior among knees that stand)."""
+    """The plan on one draw of the two knees that stands, and how many draws gave way
+    before it (a knee with no passive flexion path: the posterior's Gaussian reaches
+    parameter sets no knee has, and the samples are of the posterior among knees that stand)."""
     attempt = 0
     while True:
         try:
