@@ -1,6 +1,7 @@
 """API latency and job throughput against a started server, on SQLite and on PostgreSQL.
 
-    python bench/bench_api.py [--backend sqlite|postgresql|both] [--batch-workers 1,2,4] [--batch-patients 16]
+    python bench/bench_api.py [--backend sqlite|postgresql|both] [--only reads|batch]
+                              [--batch-workers 1,2,4] [--batch-patients 16]
 
 Reads: one patient, 50 concurrent keep-alive connections from wrk (Debian's package, so
 that the load generator does not take the server's CPU), 10 s, p50 and p99 latency.
@@ -31,8 +32,11 @@ PATIENT = {"code": "BENCH-1", "birth_year": 1990, "sex": "male", "height_m": 1.8
 SMALL_OPTIONS = {"bundles": ["single"], "tibial_offsets_mm": [[0, 0], [-5, 0]], "tensions": [{"pretension_n": 40}]}
 
 
-def wrk(svc: Service, client, pid: int) -> str:
-    out = subprocess.run(["wrk", "-t1", "-c50", "-d10s", "--latency", "-H",
+API_UP_S = 20.0  # /readyz answers once one API process serves; the other is importing the engine meanwhile
+
+
+def wrk(svc: Service, client, pid: int, seconds: int = 10) -> str:
+    out = subprocess.run(["wrk", "-t1", "-c50", f"-d{seconds}s", "--latency", "-H",
                           f"Authorization: {client.headers['Authorization']}", f"{svc.url}/api/v1/patients/{pid}"],
                          capture_output=True, text=True, check=True).stdout
     percentiles = dict(re.findall(r"^\s+(50|99)%\s+(\S+)\s*$", out, re.M))
@@ -58,6 +62,8 @@ def reads_and_enqueue(backend: str) -> None:
         try:
             client = svc.user("bench", "clinician")
             pid = client.post("/api/v1/patients", json=PATIENT).json()["id"]
+            time.sleep(API_UP_S)
+            wrk(svc, client, pid, seconds=3)  # warm: pools filled, statements compiled
             reads = wrk(svc, client, pid)
             clients = [svc.login("bench") for _ in range(10)]
             body = {"model": "generic", "forces_n": [0, 89]}
@@ -122,6 +128,7 @@ def reads_during_batch() -> None:
         try:
             client = svc.user("bench", "clinician")
             pid = client.post("/api/v1/patients", json=PATIENT).json()["id"]
+            time.sleep(API_UP_S)
             url = client.post("/api/v1/reports/batch", json=batch_of(100)).json()["status_url"]
             time.sleep(5.0)  # the workers busy
             reads = wrk(svc, client, pid)
@@ -137,9 +144,13 @@ def main():
     parser.add_argument("--backend", choices=["sqlite", "postgresql", "both"], default="both")
     parser.add_argument("--batch-workers", default="1,2,4", help="worker processes to drain the batch with")
     parser.add_argument("--batch-patients", type=int, default=16)
+    parser.add_argument("--only", choices=["reads", "batch"], help="reads and enqueueing only, or the batch figures only")
     args = parser.parse_args()
-    for backend in (["sqlite", "postgresql"] if args.backend == "both" else [args.backend]):
-        reads_and_enqueue(backend)
+    if args.only != "batch":
+        for backend in (["sqlite", "postgresql"] if args.backend == "both" else [args.backend]):
+            reads_and_enqueue(backend)
+    if args.only == "reads":
+        return
     reads_during_batch()
     rates = {}
     for workers in (int(w) for w in args.batch_workers.split(",") if w):

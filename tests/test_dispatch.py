@@ -38,8 +38,7 @@ def db(tmp_path, monkeypatch):
 
 def jobs_of(owner: int, count: int) -> list[str]:
     with db_session.new_session() as session, session.begin():
-        made = [state.create(session, JobKind.LACHMAN, owner, None, {}) for _ in range(count)]
-        return [job.id for job in made]
+        return [state.create(session, JobKind.LACHMAN, owner, None, {}) for _ in range(count)]
 
 
 def send() -> list[str]:

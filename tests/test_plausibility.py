@@ -10,13 +10,14 @@ from acldss.protocols.flexion import passive_flexion
 from acldss.protocols.lachman import lachman
 from acldss.protocols.plausibility import PUBLISHED, figures, holds
 
-MISSED = {"acl_share_90deg": "at 90 deg the PCL, tight in passive flexion on this geometry, unloads as the tibia "
-                             "moves forward and takes a third of the load: the ACL's share is about 0.64, not >= 0.8"}
-
 
 @pytest.fixture(scope="module")
 def result(knee):
     return figures(knee)
+
+
+MISSED = {"acl_share_90deg": "at 90 deg the PCL, taut in passive flexion, unloads as the tibia moves forward and the "
+                             "medial horn takes some of the load: the toneless knee's ACL share is about 0.79, not 0.8"}
 
 
 @pytest.mark.parametrize("key", [k for k in PUBLISHED if k not in MISSED])

@@ -376,6 +376,10 @@ def cmd_serve(args) -> int:
     return 0
 
 
+API_START_S = 90  # an API process imports the engine before it answers the supervisor's pings: ~15 s on a
+# loaded 2-core machine; uvicorn's default of 5 s killed and restarted processes mid-import, in a loop
+
+
 def _run_listeners(host: str, port: int, viewer_port: int, processes: int) -> None:
     """The app's and the viewer's listeners served by the same processes (one app that tells
     them apart by the port a request came in on: api/middleware.ListenerGate), so a plan's
@@ -384,7 +388,7 @@ def _run_listeners(host: str, port: int, viewer_port: int, processes: int) -> No
     from uvicorn.supervisors import Multiprocess
 
     config = uvicorn.Config("acldss.api.app:create_app", factory=True, host=host, port=port, workers=processes,
-                            log_level="warning")
+                            log_level="warning", timeout_worker_healthcheck=API_START_S)
     sockets = [config.bind_socket(),
                uvicorn.Config(config.app, host=host, port=viewer_port, log_level="warning").bind_socket()]
     try:
@@ -722,10 +726,14 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+SERVERS = ("serve", "worker")  # a client hanging up on them must not kill them (SIGPIPE stays ignored)
+
+
 def main(argv: list[str] | None = None) -> int:
-    signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `acldss ... | head` ends quietly
     os.umask(0o077)  # health data: every file acldss writes (database, queue, reports) is its user's alone
     args = parser().parse_args(argv)
+    if args.command not in SERVERS:
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `acldss ... | head` ends quietly
     try:
         return args.func(args)
     except KeyboardInterrupt:

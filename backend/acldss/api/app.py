@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 
@@ -84,4 +85,7 @@ def create_app() -> FastAPI:
 
     document_common_errors(app)
     mount_frontend(app)  # last: it serves / and everything no route above claims
+    # the engine's imports leave millions of objects that live as long as the process; out of
+    # the collector's sight, a request's garbage collections stop scanning them (a third of a read)
+    gc.freeze()
     return app

@@ -8,14 +8,13 @@ from fastapi import HTTPException, Response, status
 from sqlalchemy.orm import Session
 
 from ..config import settings
-from ..db.models import User
 from ..jobs import state
 from ..jobs.queue import dispatch_soon
-from .deps import audit
+from .deps import Caller, audit
 from .schemas import JobCreated
 
 
-def within_quota(session: Session, user: User, count: int) -> None:
+def within_quota(session: Session, user: Caller, count: int) -> None:
     """429 when ``count`` more jobs would take the user past ``ACLDSS_USER_MAX_JOBS``."""
     limit = settings().user_max_jobs
     active = state.active_jobs(session, user.id)
@@ -25,22 +24,22 @@ def within_quota(session: Session, user: User, count: int) -> None:
                             "finish, or cancel some", headers={"Retry-After": "30"})
 
 
-def start_job(session: Session, user: User, kind: str, patient_id: int | None, inputs: dict, key: str | None,
+def start_job(session: Session, user: Caller, kind: str, patient_id: int | None, inputs: dict, key: str | None,
               response: Response) -> JobCreated:
     """A job of ``kind`` for the patient: 429 past the user's bound, a replay of the same
     Idempotency-Key the job made before, 202 with its status URL."""
-    job = state.replayed(session, user.id, key)
-    created = job is None
-    if created:
+    before = state.replayed(session, user.id, key)
+    if before is None:
         within_quota(session, user, 1)
-        job = state.create(session, kind, user.id, patient_id, inputs, key)
-    session.flush()
+        job_id = state.create(session, kind, user.id, patient_id, inputs, key)
+    else:
+        job_id = before.id
     # a replay (the same Idempotency-Key) creates nothing: it reads the job made before
-    audit(session, user, "create" if created else "read", f"{kind}_job", job.id, patient_id)
+    audit(session, user, "create" if before is None else "read", f"{kind}_job", job_id, patient_id)
     session.commit()  # the job and its outbox mark in one transaction: from here it cannot be lost
-    if created:
+    if before is None:
         dispatch_soon()
-    url = f"/api/v1/jobs/{job.id}"
+    url = f"/api/v1/jobs/{job_id}"
     response.headers["Location"] = url
     response.status_code = status.HTTP_202_ACCEPTED
-    return JobCreated(job_id=job.id, status_url=url)
+    return JobCreated(job_id=job_id, status_url=url)

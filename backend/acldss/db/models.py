@@ -12,6 +12,7 @@ from sqlalchemy import (
     DateTime,
     Float,
     ForeignKey,
+    Index,
     Integer,
     LargeBinary,
     String,
@@ -148,7 +149,11 @@ class Job(Base):
     """The truth about a piece of work; the queue only carries its id."""
 
     __tablename__ = "jobs"
-    __table_args__ = (UniqueConstraint("owner_id", "idempotency_key"),)
+    # SQLite keeps a row's columns in order, and those after ``inputs`` (a model file, ~15 kB)
+    # sit on its overflow pages: the quota's and the dispatcher's counts read these indexes only
+    __table_args__ = (UniqueConstraint("owner_id", "idempotency_key"),
+                      Index("ix_jobs_owner_status", "owner_id", "status"),
+                      Index("ix_jobs_outbox", "status", "dispatch_pending", "owner_id", "not_before", "created_at"))
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
     kind: Mapped[str] = mapped_column(String(16))  # calibration | plan | lachman
     owner_id: Mapped[int] = mapped_column(ForeignKey("users.id"), index=True)

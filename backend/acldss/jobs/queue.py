@@ -4,6 +4,8 @@ messages JSON, never pickle (``serializer.py``)."""
 from __future__ import annotations
 
 import logging
+import threading
+import time
 
 from huey import RedisHuey, SqliteHuey
 
@@ -39,13 +41,36 @@ def dispatch_now() -> int:
     return dispatch.dispatch(execute)  # calling the task enqueues it
 
 
+_woken = threading.Event()
+_dispatcher: threading.Thread | None = None
+_starting = threading.Lock()
+
+
 def dispatch_soon() -> None:
-    """The API's round after creating jobs, so that they start at once; if the queue is
+    """Wakes this process's dispatching thread after jobs were created, so that they start at
+    once without the request waiting on the queue: one round serves every job created
+    meanwhile (a burst of 1,000 jobs takes rounds at most every ``ROUND_EVERY_S``, not 1,000).  If the queue is
     unreachable they stay in the outbox and the reaper's next round sends them."""
-    try:
-        dispatch_now()
-    except Exception as err:  # noqa: BLE001 - the queue's or the database's: the outbox keeps the jobs
-        log.warning("dispatch after create: %s; the reaper will send the job(s)", type(err).__name__)
+    global _dispatcher
+    with _starting:
+        if _dispatcher is None or not _dispatcher.is_alive():
+            _dispatcher = threading.Thread(target=_dispatch_when_woken, name="acldss-dispatch", daemon=True)
+            _dispatcher.start()
+    _woken.set()
+
+
+ROUND_EVERY_S = 0.02  # a burst of creations shares rounds; a job still starts within this
+
+
+def _dispatch_when_woken() -> None:
+    while True:
+        _woken.wait()
+        _woken.clear()
+        try:
+            dispatch_now()
+        except Exception as err:  # noqa: BLE001 - the queue's or the database's: the outbox keeps the jobs
+            log.warning("dispatch after create: %s; the reaper will send the job(s)", type(err).__name__)
+        time.sleep(ROUND_EVERY_S)
 
 
 def reachable() -> bool:

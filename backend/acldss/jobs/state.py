@@ -8,7 +8,7 @@ from __future__ import annotations
 import uuid
 from datetime import timedelta
 
-from sqlalchemy import func, select, update
+from sqlalchemy import func, insert, select, update
 from sqlalchemy.orm import Session
 
 from ..config import settings
@@ -29,14 +29,20 @@ def replayed(session: Session, owner_id: int, idempotency_key: str | None) -> Jo
     return session.scalar(select(Job).where(Job.owner_id == owner_id, Job.idempotency_key == idempotency_key))
 
 
+_CREATE = insert(Job.__table__)
+
+
 def create(session: Session, kind: str, owner_id: int, patient_id: int | None, inputs: dict,
-           idempotency_key: str | None = None) -> Job:
-    """A queued job, marked for the dispatcher (in this transaction: the outbox)."""
-    job = Job(id=uuid.uuid4().hex, kind=kind, owner_id=owner_id, patient_id=patient_id, inputs=inputs,
-              idempotency_key=idempotency_key, status=JobStatus.QUEUED, progress=0.0, message="queued", attempts=0,
-              dispatch_pending=True)
-    session.add(job)
-    return job
+           idempotency_key: str | None = None, batch_id: str | None = None) -> str:
+    """A queued job, marked for the dispatcher (in this transaction: the outbox); returns its
+    id.  A Core insert: creating jobs is the API's busiest write, and the ORM's unit of work
+    cost several times the database's."""
+    job_id = uuid.uuid4().hex
+    session.connection().execute(_CREATE, {
+        "id": job_id, "kind": kind, "owner_id": owner_id, "patient_id": patient_id, "inputs": inputs,
+        "idempotency_key": idempotency_key, "batch_id": batch_id, "status": JobStatus.QUEUED, "progress": 0.0,
+        "message": "queued", "attempts": 0, "dispatch_pending": True})
+    return job_id
 
 
 def queue_position(session: Session, job: Job) -> int | None:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..knee.model import KneeModel, acl_deficient
+from ..knee.model import KneeModel, acl_deficient, with_activation
 from .flexion import passive_flexion
 from .lachman import acl_load_share, lachman
 
@@ -50,6 +50,7 @@ PUBLISHED = {
                                                         "(Lachman position; Torg 1976, Markolf 1978; verify)"),
     "rupture_difference_134n_mm": Published(6.0, 10.0, "IKDC 2000 grade C 6-10 mm; ACL-deficient patients "
                                                        "6.7 mm on average"),
+    # the shares: cadaver knees in both studies, so the knee without muscle tone (``figures``)
     "acl_share_5deg": Published(0.6, np.inf, "Woo et al. 1999: near extension the ACL carries most of 110 N"),
     "acl_share_30deg": Published(0.8, np.inf, "Butler, Noyes & Grood 1980: the ACL gives about 85 % of the "
                                               "restraint to anterior drawer at 30 and 90 deg"),
@@ -70,6 +71,7 @@ def figures(knee: KneeModel) -> dict:
     intact_curve = {angle: curve(knee, angle) for angle in ANGLES_DEG}
     deficient_curve = {angle: curve(deficient, angle) for angle in ANGLES_DEG}
     rotation = {p.flexion_deg: p.internal_rotation_deg for p in passive_flexion(knee, 90.0, 0.0, 1.0).points}
+    cadaver = without_tone(knee)  # the load-share studies tested cadaver knees: no muscle acts
     peak = max(ANGLES_DEG, key=lambda a: deficient_curve[a][134.0])
     return {
         "intact_89n_25deg_mm": intact_curve[25.0][89.0],
@@ -80,12 +82,16 @@ def figures(knee: KneeModel) -> dict:
         "deficient_minus_intact_89n_90deg_mm": deficient_curve[90.0][89.0] - intact_curve[90.0][89.0],
         "deficient_peak_flexion_deg": peak,
         "rupture_difference_134n_mm": deficient_curve[25.0][134.0] - intact_curve[25.0][134.0],
-        "acl_share_5deg": acl_load_share(knee, 5.0, SHARE_FORCE_N),
-        "acl_share_30deg": acl_load_share(knee, 30.0, SHARE_FORCE_N),
-        "acl_share_90deg": acl_load_share(knee, 90.0, SHARE_FORCE_N),
+        "acl_share_5deg": acl_load_share(cadaver, 5.0, SHARE_FORCE_N),
+        "acl_share_30deg": acl_load_share(cadaver, 30.0, SHARE_FORCE_N),
+        "acl_share_90deg": acl_load_share(cadaver, 90.0, SHARE_FORCE_N),
         "screw_home_deg": rotation[30.0] - rotation[0.0],
         "curves": {"intact": intact_curve, "acl_deficient": deficient_curve},
     }
+
+
+def without_tone(knee: KneeModel) -> KneeModel:
+    return with_activation(knee, dict.fromkeys(knee.muscles.names, 0.0))
 
 
 def holds(key: str, value) -> bool:

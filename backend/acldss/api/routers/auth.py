@@ -12,7 +12,7 @@ from sqlalchemy import delete, select
 from ...config import settings
 from ...db.accounts import UsernameTaken, create_user, hash_password, verify_login, verify_password
 from ...db.models import Token, TokenKind, User, now
-from ..deps import CurrentUser, Presented, SessionDep, admin, audit, in_range
+from ..deps import Caller, CurrentUser, SessionDep, admin, audit, in_range
 from ..schemas import (
     ApiKeyCreated,
     ApiKeyIn,
@@ -30,7 +30,7 @@ from ..throttle import TooManyAttempts, begin_attempt, succeeded
 router = APIRouter(prefix="/api/v1", tags=["auth"])
 
 
-def user_out(user: User) -> UserOut:
+def user_out(user: Caller | Caller) -> UserOut:
     return UserOut(id=user.id, username=user.username, role=user.role, disabled=user.disabled)
 
 
@@ -58,11 +58,11 @@ def login(form: Annotated[OAuth2PasswordRequestForm, Depends()], request: Reques
 
 
 @router.post("/auth/logout", status_code=204)
-async def logout(presented: Presented, session: SessionDep):
+async def logout(caller: CurrentUser, session: SessionDep):
     """Revokes the token this request carries (a log-in or an API key): it stops working at once."""
-    audit(session, presented[0], "delete", "session" if presented[1].kind == TokenKind.SESSION else "api_key",
-          presented[1].id)
-    session.delete(presented[1])
+    audit(session, caller, "delete", "session" if caller.token_kind == TokenKind.SESSION else "api_key",
+          caller.token_id)
+    session.execute(delete(Token).where(Token.id == caller.token_id))
     return Response(status_code=204)
 
 
@@ -78,7 +78,7 @@ async def create_api_key(body: ApiKeyIn, user: CurrentUser, session: SessionDep)
     return ApiKeyCreated(access_token=token, id=row.id, name=body.name, expires_at=row.expires_at)
 
 
-def _keys(user: User):
+def _keys(user: Caller):
     return select(Token).where(Token.user_id == user.id, Token.kind == TokenKind.API_KEY)
 
 
@@ -107,20 +107,20 @@ async def me(user: CurrentUser, session: SessionDep):
 
 
 @router.post("/users/me/password", status_code=204, responses=errors(403))
-def change_password(body: PasswordChange, presented: Presented, session: SessionDep):
+def change_password(body: PasswordChange, caller: CurrentUser, session: SessionDep):
     """A new password; your other log-ins end (API keys stay: delete them if they leaked)."""
-    user, current = presented
+    user = session.get(User, caller.id)
     if not verify_password(user.password_hash, body.current_password):
         raise HTTPException(status.HTTP_403_FORBIDDEN, "the current password is wrong")
     user.password_hash = hash_password(body.new_password)
     session.execute(delete(Token).where(Token.user_id == user.id, Token.kind == TokenKind.SESSION,
-                                        Token.id != current.id))
+                                        Token.id != caller.token_id))
     audit(session, user, "update", "password", user.id)
     return Response(status_code=204)
 
 
 @router.post("/users", response_model=UserOut, status_code=201, responses=errors(403, 409))
-def post_user(body: UserIn, acting: Annotated[User, Depends(admin)], session: SessionDep):
+def post_user(body: UserIn, acting: Annotated[Caller, Depends(admin)], session: SessionDep):
     try:
         user = create_user(session, body.username, body.password, body.role)
     except UsernameTaken as err:
@@ -130,7 +130,7 @@ def post_user(body: UserIn, acting: Annotated[User, Depends(admin)], session: Se
 
 
 @router.patch("/users/{user_id}", response_model=UserOut, responses=errors(403, 404, 409))
-async def patch_user(user_id: int, body: UserPatch, acting: Annotated[User, Depends(admin)], session: SessionDep):
+async def patch_user(user_id: int, body: UserPatch, acting: Annotated[Caller, Depends(admin)], session: SessionDep):
     """Disables (or enables again) a user: a disabled user's every token is refused at once."""
     user = session.get(User, user_id) if in_range(user_id) else None
     if user is None:

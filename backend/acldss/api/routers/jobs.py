@@ -8,9 +8,9 @@ from fastapi import APIRouter, HTTPException, Query, status
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from ...db.models import Job, JobKind, JobStatus, Role, User
+from ...db.models import Job, JobKind, JobStatus, Role
 from ...jobs import state
-from ..deps import CurrentUser, PageDep, SessionDep, audit
+from ..deps import Caller, CurrentUser, PageDep, SessionDep, audit
 from ..results import JobResult, stored_result
 from ..schemas import JobOut, Page, errors
 
@@ -30,7 +30,7 @@ def job_out(session: Session, job: Job) -> JobOut:
                   finished_at=job.finished_at)
 
 
-def _owned(session: Session, user: User, job_id: str) -> Job:
+def _owned(session: Session, user: Caller, job_id: str) -> Job:
     job = session.get(Job, job_id)
     if job is None or (user.role != Role.ADMIN and job.owner_id != user.id):
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no job {job_id}")

@@ -9,10 +9,10 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
 
-from ...db.models import KneeModelRow, Patient, Role, User
+from ...db.models import KneeModelRow, Patient, Role
 from ...knee.model import load_model
 from ...knee.schema import DEFAULT_MODEL
-from ..deps import CurrentUser, SessionDep, audit
+from ..deps import Caller, CurrentUser, SessionDep, audit
 from ..schemas import ModelOut, Page, errors
 
 router = APIRouter(prefix="/api/v1/models", tags=["models"])
@@ -31,7 +31,7 @@ def generic_hash() -> str:
     return _generic_hash(DEFAULT_MODEL.stat().st_mtime_ns)
 
 
-def _visible(session: Session, user: User):
+def _visible(session: Session, user: Caller):
     query = select(KneeModelRow)
     if user.role != Role.ADMIN:
         query = query.join(Patient, Patient.id == KneeModelRow.patient_id).where(Patient.owner_id == user.id)

@@ -6,16 +6,27 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, HTTPException, Query, Response, status
 from fastapi.responses import JSONResponse
-from sqlalchemy import func, select
+from sqlalchemy import Row, bindparam, func, select
 from sqlalchemy.orm import Session
 
 from ...calibration import CalibrationSummary
 from ...calibration.inputs import Examination, ExamTest, LachmanTest, MriLengths, PatientIn
-from ...db.models import ExamTestRow, Job, JobKind, JobStatus, KneeModelRow, MriRow, Patient, Role, User
+from ...db.models import ExamTestRow, Job, JobKind, JobStatus, KneeModelRow, MriRow, Patient, Role
 from ...knee.schema import DEFAULT_MODEL
 from ...planning.result import PlanResult
 from ...protocols.stress import TESTS
-from ..deps import CurrentUser, IdempotencyKey, PageDep, SessionDep, audit, in_range, owned_patient
+from ..deps import (
+    Caller,
+    CurrentUser,
+    IdempotencyKey,
+    PageDep,
+    SessionDep,
+    audit,
+    in_range,
+    may_see,
+    no_patient,
+    owned_patient,
+)
 from ..results import stored_result
 from ..schemas import (
     CalibrationRequest,
@@ -37,7 +48,10 @@ TestKind = Literal[tuple(TESTS)]
 Knee = Literal["injured", "contralateral"]
 
 
-def _out(p: Patient) -> PatientOut:
+_PATIENT_ROW = select(Patient.__table__).where(Patient.__table__.c.id == bindparam("patient_id"))
+
+
+def _out(p: Patient | Row) -> PatientOut:
     return PatientOut(id=p.id, code=p.code, birth_year=p.birth_year, sex=p.sex, height_m=p.height_m,
                       mass_kg=p.mass_kg, injured_side=p.injured_side, created_at=p.created_at, updated_at=p.updated_at)
 
@@ -47,7 +61,7 @@ def _fields(body: PatientIn) -> dict:
             "mass_kg": body.mass_kg, "injured_side": body.side}
 
 
-def _code_free(session: Session, user: User, code: str, except_id: int | None = None) -> None:
+def _code_free(session: Session, user: Caller, code: str, except_id: int | None = None) -> None:
     clash = session.scalar(select(Patient.id).where(Patient.owner_id == user.id, Patient.code == code))
     if clash is not None and clash != except_id:
         raise HTTPException(status.HTTP_409_CONFLICT, f"you already have a patient with code {code!r}")
@@ -80,7 +94,11 @@ async def list_patients(page: PageDep, user: CurrentUser, session: SessionDep, c
 
 @router.get("/{patient_id}", response_model=PatientOut, responses=errors(404))
 async def read_patient(patient_id: int, user: CurrentUser, session: SessionDep):
-    patient = owned_patient(session, user, patient_id)
+    """A prebuilt Core statement rather than the ORM's get: the service's most frequent
+    request, and the ORM's loading cost more than the database's work."""
+    patient = session.connection().execute(_PATIENT_ROW, {"patient_id": patient_id}).first() if in_range(patient_id) else None
+    if patient is None or not may_see(user, patient.owner_id):
+        raise no_patient(patient_id)
     audit(session, user, "read", "patient", patient_id, patient_id)
     return _out(patient)
 

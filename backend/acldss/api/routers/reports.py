@@ -15,7 +15,7 @@ from starlette.concurrency import run_in_threadpool
 
 from ...calibration import CalibrationSummary
 from ...calibration.inputs import PatientIn
-from ...db.models import Artefact, Job, JobKind, JobStatus, Result, Role, User
+from ...db.models import Artefact, Job, JobKind, JobStatus, Result, Role
 from ...jobs import state
 from ...jobs.queue import dispatch_soon
 from ...jobs.run import examination_of
@@ -23,7 +23,7 @@ from ...planning.result import PlanResult
 from ...reports.batch import SUMMARY_COLUMNS, ReportJobResult, ReportRow
 from ...reports.content import report_content
 from ...reports.render import MEDIA_TYPES, render
-from ..deps import CurrentUser, SessionDep, audit, owned_patient
+from ..deps import Caller, CurrentUser, SessionDep, audit, owned_patient
 from ..results import stored_data
 from ..schemas import BatchOut, BatchRowOut, JobCreated, ReportBatchRequest, errors
 from ..submit import within_quota
@@ -69,14 +69,11 @@ async def start_batch(body: ReportBatchRequest, response: Response, user: Curren
     batch_id = uuid.uuid4().hex
     today = date.today().isoformat()
     within_quota(session, user, len(body.patients))
-    jobs = []
     options = body.options.model_dump(mode="json")
     for record in body.patients:
         inputs = {"record": record.model_dump(mode="json", by_alias=True), "starts": body.starts,
                   "options": options, "report_date": today}
-        job = state.create(session, JobKind.REPORT, user.id, None, inputs)
-        job.batch_id = batch_id
-        jobs.append(job)
+        state.create(session, JobKind.REPORT, user.id, None, inputs, batch_id=batch_id)
     audit(session, user, "create", "report_batch", batch_id)
     session.commit()  # every job with its outbox mark: the dispatcher sends them a few at a time
     dispatch_soon()
@@ -85,7 +82,7 @@ async def start_batch(body: ReportBatchRequest, response: Response, user: Curren
     return JobCreated(job_id=batch_id, status_url=url)
 
 
-def _batch(session: Session, user: User, batch_id: str) -> list[Job]:
+def _batch(session: Session, user: Caller, batch_id: str) -> list[Job]:
     jobs = session.scalars(select(Job).where(Job.batch_id == batch_id).order_by(Job.created_at, Job.id)).all()
     if not jobs or (user.role != Role.ADMIN and jobs[0].owner_id != user.id):
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no report batch {batch_id}")

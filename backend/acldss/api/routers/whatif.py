@@ -101,7 +101,7 @@ async def _authorised(websocket: WebSocket, patient_id: int, job_id: str):
         first = await asyncio.wait_for(websocket.receive_json(), timeout=10.0)
         token = first.get("token") if isinstance(first, dict) else None
         with new_session() as session:
-            user, _ = await credential(token, session)
+            user = await credential(token, session)
             finished_plan(session, user, patient_id, job_id)
             parts = plan_parts(session, job_id)
             audit(session, user, "read", "plan_what_if_live", job_id, patient_id)
