@@ -332,14 +332,18 @@ def run_start(problem: FitProblem, u0: np.ndarray) -> StartResult:
     cancel, counter = _worker.get("cancel"), _worker.get("counter")
     best = {"f": np.inf, "u": np.array(u0, dtype=float)}
     prior, root = problem.prior, np.sqrt(PRIOR_WEIGHT)
-    deadline = time.perf_counter() + problem.time_limit_s
+    # the clock starts after the first evaluation: on a fresh machine that one compiles the
+    # engine's kernels (a minute on a loaded 2-core machine), which is not the search's time
+    deadline = np.inf
 
     def residuals(u):
+        nonlocal deadline
         if cancel is not None and cancel.is_set():
             raise _Stopped("cancelled")
         if time.perf_counter() > deadline:
             raise _Stopped("time limit")
         r = np.concatenate([simulator.residual(u), root * (u - prior)])
+        deadline = min(deadline, time.perf_counter() + problem.time_limit_s)
         if counter is not None:
             with counter.get_lock():
                 counter.value += 1
