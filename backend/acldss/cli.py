@@ -377,7 +377,7 @@ def cmd_serve(args) -> int:
 
 
 API_START_S = 90  # an API process imports the engine before it answers the supervisor's pings: ~15 s on a
-# loaded 2-core machine; uvicorn's default of 5 s killed and restarted processes mid-import, in a loop
+# loaded 2-core machine; at uvicorn's default of 5 s processes were killed and restarted mid-import
 
 
 def _run_listeners(host: str, port: int, viewer_port: int, processes: int) -> None:

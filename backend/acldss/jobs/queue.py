@@ -49,8 +49,8 @@ _starting = threading.Lock()
 def dispatch_soon() -> None:
     """Wakes this process's dispatching thread after jobs were created, so that they start at
     once without the request waiting on the queue: one round serves every job created
-    meanwhile (a burst of 1,000 jobs takes rounds at most every ``ROUND_EVERY_S``, not 1,000).  If the queue is
-    unreachable they stay in the outbox and the reaper's next round sends them."""
+    meanwhile (rounds at most every ``ROUND_EVERY_S``: a burst of 1,000 jobs is not 1,000
+    rounds).  If the queue is unreachable they stay in the outbox for the reaper's rounds."""
     global _dispatcher
     with _starting:
         if _dispatcher is None or not _dispatcher.is_alive():

@@ -30,7 +30,7 @@ from ..throttle import TooManyAttempts, begin_attempt, succeeded
 router = APIRouter(prefix="/api/v1", tags=["auth"])
 
 
-def user_out(user: Caller | Caller) -> UserOut:
+def user_out(user: User | Caller) -> UserOut:
     return UserOut(id=user.id, username=user.username, role=user.role, disabled=user.disabled)
 
 
