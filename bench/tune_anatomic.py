@@ -13,49 +13,25 @@ import argparse
 
 import numpy as np
 from acldss.knee.model import compile_model
-from acldss.knee.schema import DEFAULT_MODEL, KneeSpec, load_spec
+from acldss.knee.schema import DEFAULT_MODEL, KneeSpec, load_spec, tangent_facet_center
 from acldss.protocols.plausibility import PUBLISHED, figures, holds
 from scipy.optimize import minimize
 
 BUNDLES = ("aACL", "pACL", "aPCL", "pPCL", "aMCL", "pMCL", "pDMCL")
 # (name, low, high): reference strains, resting tone, medial dish radius (mm), meniscal horn
-# width and rim height (mm), extension facet protrusion (mm) and junction angle (deg)
+# width and rim height (mm), and the angle behind straight down (deg) at which the extension
+# facet's arc meets the flexion sphere (the facet keeps the model file's radius)
 PARAMETERS = [*((b, -0.25, 0.06) for b in BUNDLES), ("activation", 0.003, 0.02), ("dish_mm", 60.0, 150.0),
-              ("meniscus_width_mm", 6.0, 12.0), ("meniscus_rim_mm", 4.0, 8.0), ("facet_protrusion_mm", 0.5, 2.0),
-              ("facet_junction_deg", 20.0, 40.0)]
-FACET_RATIO = 1.5  # extension facet radius / flexion facet radius (Iwaki 2000)
-
-
-def facet_offset(flexion_radius: float, protrusion: float, junction_deg: float) -> tuple[float, float]:
-    """Sagittal offset (anterior, superior) of the extension facet's centre from the flexion
-    facet's: proud by ``protrusion`` straight down, meeting the flexion sphere
-    ``junction_deg`` behind."""
-    extension_radius = FACET_RATIO * flexion_radius
-    superior = extension_radius - flexion_radius - protrusion
-    angle = np.radians(junction_deg)
-    ux, uy = -np.sin(angle), -np.cos(angle)
-    anterior = -extension_radius * ux - np.sqrt(flexion_radius ** 2 - (superior + extension_radius * uy) ** 2)
-    return float(anterior), float(superior)
+              ("meniscus_width_mm", 6.0, 12.0), ("meniscus_rim_mm", 4.0, 8.0), ("facet_junction_deg", 25.0, 55.0)]
 
 
 def current(spec: KneeSpec) -> np.ndarray:
     ligaments = {b.name: b for b in spec.ligaments}
     medial = spec.contact.compartments[0]
-    facet = medial.extension_facet
-    down = (medial.condyle_center_mm[1] - medial.condyle_radius_mm) - (facet.center_mm[1] - facet.radius_mm)
-    junction = _junction(medial.condyle_center_mm, medial.condyle_radius_mm, facet.center_mm, facet.radius_mm)
+    offset = np.subtract(medial.extension_facet.center_mm, medial.condyle_center_mm)
+    junction = np.degrees(np.arctan2(offset[0], offset[1]))
     return np.array([*(ligaments[b].reference_strain for b in BUNDLES), spec.muscles[0].activation,
-                     medial.plateau_dish_radius_mm, medial.meniscus.width_mm, medial.meniscus.rim_height_mm, down,
-                     junction])
-
-
-def _junction(center_f, radius_f, center_e, radius_e) -> float:
-    """The angle behind straight down at which the facets' circles meet (sagittal plane)."""
-    offset = np.array(center_e[:2]) - center_f[:2]
-    angles = np.radians(np.linspace(0.0, 90.0, 9001))
-    u = np.stack([-np.sin(angles), -np.cos(angles)], axis=1)
-    gap = np.linalg.norm(offset + radius_e * u, axis=1) - radius_f
-    return float(np.degrees(angles[np.argmin(np.abs(gap))]))
+                     medial.plateau_dish_radius_mm, medial.meniscus.width_mm, medial.meniscus.rim_height_mm, junction])
 
 
 def spec_with(spec: KneeSpec, x: np.ndarray) -> KneeSpec:
@@ -69,10 +45,9 @@ def spec_with(spec: KneeSpec, x: np.ndarray) -> KneeSpec:
     medial = d["contact"]["compartments"][0]
     medial["plateau_dish_radius_mm"] = float(p["dish_mm"])
     medial["meniscus"].update(width_mm=float(p["meniscus_width_mm"]), rim_height_mm=float(p["meniscus_rim_mm"]))
-    anterior, superior = facet_offset(medial["condyle_radius_mm"], p["facet_protrusion_mm"], p["facet_junction_deg"])
-    c = medial["condyle_center_mm"]
-    medial["extension_facet"].update(center_mm=[c[0] + anterior, c[1] + superior, c[2]],
-                                     radius_mm=FACET_RATIO * medial["condyle_radius_mm"])
+    facet = medial["extension_facet"]
+    facet["center_mm"] = tangent_facet_center(medial["condyle_center_mm"], medial["condyle_radius_mm"],
+                                              facet["radius_mm"], float(p["facet_junction_deg"]))
     return KneeSpec.model_validate(d)
 
 

@@ -39,21 +39,27 @@ def synthetic(base, seed):
 
 @pytest.mark.parametrize("seed", [2, 4, 6])
 def test_parameters_are_recovered_or_flagged(acl_deficient_knee, seed):
+    """Every parameter the fit calls identifiable is within its tolerance of the truth, and
+    the posterior covers the truth (a Gaussian holds 95 % within 2 sd; at least 75 % asked)
+    whether identified or not.  One Lachman curve of the ACL-deficient generic knee often
+    identifies nothing: seeds 2 and 4 leave every parameter flagged (the closest, the aMCL's
+    slack length at 2 sd = 1.75 tolerances), the whole examination is what pins them
+    (tests/test_exam.py)."""
     truth, measured = synthetic(acl_deficient_knee, seed)
-    result = fit(FitProblem.lachman(acl_deficient_knee, acl_deficient_knee.bundles.names, 25.0, FORCES, measured),
-                 starts=4, seed=0)
+    problem = FitProblem.lachman(acl_deficient_knee, acl_deficient_knee.bundles.names, 25.0, FORCES, measured)
+    result = fit(problem, starts=4, seed=0)
     assert result.rms_mm <= 0.5
     flagged = set(result.unidentifiable())
-    identified = 0
     for name, fitted in result.parameters().items():
         k, strain = truth[name]
         if f"{name}.stiffness_n" not in flagged:
             assert fitted["stiffness_n"] == pytest.approx(k, rel=0.15), name
-            identified += 1
         if f"{name}.reference_strain" not in flagged:
             assert abs(fitted["reference_strain"] - strain) <= 0.15 * (STRAIN_RANGE[1] - STRAIN_RANGE[0]), name
-            identified += 1
-    assert identified >= 1  # the test pins something: the PCL's or MCL's slack length
+    names = acl_deficient_knee.bundles.names
+    true_u = problem.coordinates(np.array([truth[n][0] for n in names]), np.array([truth[n][1] for n in names]))
+    covered = np.abs(result.best.u - true_u) <= 2.0 * result.standard_deviations()
+    assert covered.mean() >= 0.75, dict(zip(problem.names, covered, strict=True))
 
 
 def test_same_seed_same_result_and_bounds_kept(acl_deficient_knee):

@@ -1,8 +1,10 @@
 """Elastic-foundation contact against closed-form sphere-on-plane results."""
 
+import dataclasses
+
 import numpy as np
 import pytest
-from acldss.knee.contact import ONSET_M, ContactSurface, face_pressure, face_pressure_slope, foundation_modulus
+from acldss.knee.contact import GATED, ONSET_M, ContactSurface, face_pressure, face_pressure_slope, foundation_modulus
 from acldss.knee.geometry import plateau_mesh
 from acldss.knee.kinematics import tibia_pose
 from acldss.knee.schema import Compartment
@@ -17,7 +19,8 @@ def flat_plate(nonlinear: bool) -> ContactSurface:
         plateau_ap_mm=16, plateau_ml_mm=16, plateau_dish_radius_mm=0, posterior_slope_deg=0, mesh_divisions=80))
     return ContactSurface(
         centroids=plate.triangles_center, areas=plate.area_faces, compartment=np.zeros(len(plate.faces), int),
-        sphere_centers=np.array([[0.0, R, 0.0]]), sphere_radii=np.array([R]), modulus=K, thickness=H,
+        sphere_centers=np.array([[0.0, R, 0.0]]), sphere_radii=np.array([R]), major_radii=np.zeros(1),
+        gate_points=np.zeros((1, 3)), gate_normals=np.zeros((1, 3)), modulus=K, thickness=H,
         nonlinear=nonlinear, dissipation=0.0, face_modulus=np.full(len(plate.faces), K),
         face_thickness=np.full(len(plate.faces), H), meniscal=np.zeros(len(plate.faces), bool))
 
@@ -90,3 +93,57 @@ def test_a_left_knees_contact_faces_mirror_the_right_knees(knee):
     distance, index = cKDTree(left.contact.centroids * [1.0, 1.0, -1.0]).query(right.contact.centroids)
     assert distance.max() < 1e-12
     assert np.allclose(left.contact.areas[index], right.contact.areas, rtol=1e-12, atol=0.0)
+
+
+def test_linear_torus_on_plane():
+    """An extension facet's torus (tube R, sagittal radius R + a) pressed into a plane: for
+    small depths the springs' force is Winkler's over the elliptic contact,
+    pi K d^2 sqrt(R (R + a)) / h, within d/R."""
+    plate = flat_plate(False)
+    major = 0.008
+    torus = dataclasses.replace(plate, sphere_centers=np.array([[0.0, R + major, 0.0]]),
+                                major_radii=np.array([major]))
+    for depth in (0.2e-3, 0.5e-3):
+        state = press(torus, depth)
+        winkler = np.pi * (K / H) * depth ** 2 * np.sqrt(R * (R + major))
+        assert state.force[0, 1] == pytest.approx(-winkler, rel=2 * depth / R + 0.02)
+        assert abs(state.force[0, 0]) < 1e-3 * winkler and abs(state.force[0, 2]) < 1e-3 * winkler
+
+
+def test_the_two_arcs_meet_without_a_step(knee):
+    """The generic knee's medial condyle: on either side of the gate between the flexion
+    sphere and the extension facet's torus, a point just below the surface has the same
+    depth (to the schema's tangency and second order in its distance from the gate) at every
+    coronal offset; a
+    whole sphere of the facet's radius would stand up to 0.25 mm proud there instead."""
+    from acldss.knee.model import two_arcs
+    from acldss.knee.schema import TANGENCY_MM
+
+    medial = next(c for c in knee.spec.contact.compartments if c.extension_facet is not None)
+    sphere, torus = two_arcs(medial)
+    center, front = np.array(sphere.center_mm) * 1e-3, np.array(torus.gate_normal)
+    down = center - np.array(torus.center_mm) * 1e-3
+    down /= np.linalg.norm(down)
+    side, gap = 1e-5, 0.3e-3
+    points = [center + (sphere.radius_mm * 1e-3 - gap) * (np.cos(b) * down + np.sin(b) * np.array([0.0, 0.0, 1.0]))
+              + s * front for b in np.radians(np.linspace(-25, 25, 7)) for s in (-side, side)]
+    points = np.array(points)
+    n = len(points)
+    surface = ContactSurface(
+        centroids=np.concatenate([points, points]), areas=np.full(2 * n, 1e-6),
+        compartment=np.repeat([0, 1], n), sphere_centers=np.array([sphere.center_mm, torus.center_mm]) * 1e-3,
+        sphere_radii=np.array([sphere.radius_mm, torus.radius_mm]) * 1e-3,
+        major_radii=np.array([0.0, torus.major_mm]) * 1e-3,
+        gate_points=np.array([sphere.gate_mm, torus.gate_mm]) * 1e-3,
+        gate_normals=np.array([sphere.gate_normal, torus.gate_normal]), modulus=K, thickness=H, nonlinear=False,
+        dissipation=0.0, face_modulus=np.full(2 * n, K), face_thickness=np.full(2 * n, H),
+        meniscal=np.zeros(2 * n, bool))
+    depth = surface.evaluate(tibia_pose(np.zeros((1, 6)))).depth[0]
+    by_sphere, by_torus = depth[:n], depth[n:]
+    behind, ahead = np.arange(0, n, 2), np.arange(1, n, 2)
+    assert np.all(by_sphere[ahead] == GATED) and np.all(by_torus[behind] == GATED)
+    assert np.all(by_sphere[behind] > 0) and np.all(by_torus[ahead] > 0)
+    assert np.abs(by_sphere[behind] - by_torus[ahead]).max() < TANGENCY_MM * 1e-3 + side ** 2 / gap
+    z = points[behind, 2] - center[2]
+    proud = z ** 2 / 2 * (1 / (medial.condyle_radius_mm * 1e-3) - 1 / (medial.extension_facet.radius_mm * 1e-3))
+    assert proud.max() > 2e-4

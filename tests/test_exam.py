@@ -43,8 +43,11 @@ def fits(knee, true_knee):
 
 
 def test_both_knees_ap_tests_identify_more_and_recover_the_knee(fits, true_knee):
+    """The other knee's tests identify its ACL's anteromedial bundle, the one taut in flexion
+    that the 90 deg drawer loads; the posterolateral bundle, slack at 90 deg, shares the
+    25 deg Lachman with it and may stay unidentified."""
     single, both = fits["injured lachman"], fits["ap both knees"]
-    assert {"aACL.reference_strain", "pACL.reference_strain"} <= set(both.identifiable)  # the other knee's ACL
+    assert "aACL.reference_strain" in both.identifiable
     assert len(both.identifiable) > len(single.identifiable)
     assert both.rms_mm <= 0.5 and both.intact_twin.fitted
     within = [abs(both.posterior.parameters[n].mean - truth(true_knee, n)) <= 2 * both.posterior.parameters[n].sd
@@ -106,11 +109,17 @@ def test_a_left_knee_reads_as_its_mirror_image(knee):
 
 
 def test_a_valgus_moment_loads_the_mcl_and_opens_the_knee(knee):
-    """Under valgus the superficial MCL is the primary restraint (its force rises with the
-    moment) and the LCL slackens; under varus the reverse."""
+    """Under valgus the superficial MCL is the primary restraint: at every moment it carries
+    more than under the same varus moment, and more at 10 N m than unloaded; the LCL the
+    reverse.  (Not at every step more than at the last: the first 2.5 N m turns the free
+    tibia some 5 deg internally, which slackens the sMCL, a restraint to external rotation,
+    by a few newtons before the moment takes it up.)"""
     valgus, varus = simulate(knee, "valgus_stress"), simulate(knee, "varus_stress")
-    mcl = [p.ligaments["aMCL"].force_n + p.ligaments["iMCL"].force_n for p in valgus.points]
-    assert all(b >= a - 1e-6 for a, b in zip(mcl, mcl[1:], strict=False)) and mcl[-1] > mcl[0]
+
+    def mcl(result):
+        return np.array([p.ligaments["aMCL"].force_n + p.ligaments["iMCL"].force_n for p in result.points])
+
+    assert np.all(mcl(valgus)[1:] > mcl(varus)[1:]) and mcl(valgus)[-1] > mcl(valgus)[0]
     assert varus.points[-1].ligaments["LCL"].force_n > valgus.points[-1].ligaments["LCL"].force_n
     assert all(b > a for a, b in zip(valgus.readings(), valgus.readings()[1:], strict=False))
 

@@ -10,6 +10,11 @@ from acldss.opensim.export import export_osim
 from acldss.opensim.importer import OsimImportError, import_osim
 from acldss.protocols.lachman import lachman
 
+# a two-arc condyle's sphere and facet come back fitted to its mesh's faces, which lie on
+# the surface to 2 um each and 0.3 um on average (knee.condyle_mesh): fitted to thousands
+# of them, they come back within 1 um (0.2 um measured)
+FITTED_MM = 1e-3
+
 
 @pytest.fixture(scope="module")
 def exported(knee, tmp_path_factory):
@@ -27,7 +32,10 @@ def test_round_trip_gives_the_same_knee(knee, exported):
         for key in ("plateau_ap_mm", "plateau_ml_mm", "plateau_dish_radius_mm", "posterior_slope_deg"):
             assert getattr(a, key) == pytest.approx(getattr(b, key), abs=1e-4)
         assert np.allclose(a.plateau_center_mm, b.plateau_center_mm, atol=1e-4)
-        assert a.condyle_radius_mm == pytest.approx(b.condyle_radius_mm)
+        # a sphere comes back exact; a two-arc condyle is fitted to its mesh (FITTED_MM)
+        exact = b.extension_facet is None
+        assert a.condyle_radius_mm == pytest.approx(b.condyle_radius_mm, abs=1e-9 if exact else FITTED_MM)
+        assert np.allclose(a.condyle_center_mm, b.condyle_center_mm, atol=1e-9 if exact else FITTED_MM)
     assert back.contact.modulus == pytest.approx(knee.contact.modulus, rel=1e-12)
     theirs_patella = result.spec.patella.model_dump(exclude={"source"})
     for key, ours_value in knee.spec.patella.model_dump(exclude={"source"}).items():
@@ -117,8 +125,8 @@ def test_the_knees_wraps_meniscus_facet_and_eminences_come_back(knee, tmp_path):
         assert (back.eminence.height_mm, back.eminence.width_mm) == pytest.approx(
             (ours.eminence.height_mm, ours.eminence.width_mm), abs=1e-3), ours.name  # float32 STL
     medial, back_medial = knee.spec.contact.compartments[0], result.spec.contact.compartments[0]
-    assert back_medial.extension_facet.radius_mm == pytest.approx(medial.extension_facet.radius_mm)
-    assert np.allclose(back_medial.extension_facet.center_mm, medial.extension_facet.center_mm)
+    assert back_medial.extension_facet.radius_mm == pytest.approx(medial.extension_facet.radius_mm, abs=FITTED_MM)
+    assert np.allclose(back_medial.extension_facet.center_mm, medial.extension_facet.center_mm, atol=FITTED_MM)
     for key in ("arc_deg", "width_mm", "inner_height_mm", "rim_height_mm", "youngs_modulus_mpa"):
         assert getattr(back_medial.meniscus, key) == pytest.approx(getattr(medial.meniscus, key), abs=1e-3), key
     assert (back_medial.meniscus.radial_divisions, back_medial.meniscus.arc_divisions) == (
@@ -130,3 +138,20 @@ def test_the_knees_wraps_meniscus_facet_and_eminences_come_back(knee, tmp_path):
     theirs = lachman(back, 25.0, [0, 89, 134]).points
     for a, b in zip(ours, theirs, strict=True):
         assert a.anterior_translation_mm == pytest.approx(b.anterior_translation_mm, abs=1e-2)
+
+
+def test_a_condyle_mesh_that_is_not_two_arcs_is_reported_not_fitted(exported, tmp_path):
+    """An egg-shaped condyle mesh is no sphere with a tangent facet: its compartment is
+    listed as not imported rather than given arcs that do not fit it."""
+    import trimesh
+
+    for f in exported.parent.iterdir():
+        (tmp_path / f.name).write_bytes(f.read_bytes())
+    condyle = next(tmp_path.glob("*_medial_condyle.obj"))
+    egg = trimesh.creation.icosphere(4, radius=0.016)
+    egg.apply_scale([1.0, 1.3, 1.0])
+    egg.export(condyle)
+    result = import_osim(tmp_path / exported.name)
+    assert [c.name for c in result.spec.contact.compartments] == ["lateral"]
+    assert any(condyle.name in line and "not a sphere with a tangent extension facet" in line
+               for line in result.not_imported)

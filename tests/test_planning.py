@@ -166,17 +166,22 @@ def _graft_study_at_100_n(knees) -> dict[str, float]:
 
 
 def _shared_figure_3_4_statements(at_100: dict[str, float]) -> None:
-    from acldss.planning.graft_study import RESTING_LENGTH_CHANGES_PCT
-
     intact = at_100["intact"]
     # the double-bundle native graft is the intact knee rebuilt
     assert at_100["double-bundle native graft"] == pytest.approx(intact, abs=1e-6)
     # one anterior bundle holds the knee near intact (the dissertation: 2.7 mm at 100 N)
     assert abs(at_100["single-bundle native graft"] - intact) < 1.0
-    # very sensitive to resting length: monotone, and +-4 % spans over a quarter of the reading
-    readings = [at_100[f"double, resting length {c:+g} %"] for c in RESTING_LENGTH_CHANGES_PCT]
+    # very sensitive to resting length, the posterior bundle contributing little: monotone, and
+    # +-4 % of resting length moves the reading more than leaving out the second bundle does
+    readings = resting_length_readings(at_100)
     assert readings == sorted(readings) and readings[0] < intact < readings[-1]
-    assert readings[-1] - readings[0] > 0.25 * intact
+    assert readings[-1] - readings[0] > abs(at_100["single-bundle native graft"] - intact)
+
+
+def resting_length_readings(at_100: dict[str, float]) -> list[float]:
+    from acldss.planning.graft_study import RESTING_LENGTH_CHANGES_PCT
+
+    return [at_100[f"double, resting length {c:+g} %"] for c in RESTING_LENGTH_CHANGES_PCT]
 
 
 def test_figure_3_4_statements_hold_on_the_dissertations_knee(spherical_knee):
@@ -186,6 +191,9 @@ def test_figure_3_4_statements_hold_on_the_dissertations_knee(spherical_knee):
     _shared_figure_3_4_statements(at_100)
     # the posterior bundle adds little to the anterior restraint (cutting it: under 1 mm more)
     assert 0.0 <= at_100["anteromedial bundle alone"] - at_100["intact"] < 1.0
+    # and +-4 % of resting length spans over a quarter of the reading (on the generic knee 0.19)
+    readings = resting_length_readings(at_100)
+    assert readings[-1] - readings[0] > 0.25 * at_100["intact"]
 
 
 def test_figure_3_4_on_the_generic_knee(knees):

@@ -16,18 +16,8 @@ def result(knee):
     return figures(knee)
 
 
-MISSED = {"acl_share_90deg": "at 90 deg the PCL, taut in passive flexion, unloads as the tibia moves forward and the "
-                             "medial horn takes some of the load: the toneless knee's ACL share is about 0.79, not 0.8"}
-
-
-@pytest.mark.parametrize("key", [k for k in PUBLISHED if k not in MISSED])
+@pytest.mark.parametrize("key", list(PUBLISHED))
 def test_figure_lies_in_its_published_range(result, key):
-    assert holds(key, result[key]), f"{key} = {result[key]}; published {PUBLISHED[key]}"
-
-
-@pytest.mark.parametrize("key", [pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=MISSED[k]))
-                                 for k in sorted(MISSED)])
-def test_figures_the_model_does_not_yet_meet(result, key):
     assert holds(key, result[key]), f"{key} = {result[key]}; published {PUBLISHED[key]}"
 
 

@@ -32,7 +32,11 @@ def test_sensitivities_are_the_curves_derivatives(acl_deficient_knee, kind, tigh
     """The differences re-solve every equilibrium to 1e-8 N (``tight_solves``): at the
     solver's own 1e-3 N a re-solve's pose error in the knee's softest direction (its axial
     rotation under a valgus moment, some 7 N m/rad) biases a difference of small steps by
-    1-2 %.  Steps of 0.1 % of a stiffness and 1e-4 of strain; agreement within 1 %."""
+    1-2 %.  Steps of 0.1 % of a stiffness and 2e-5 of strain; agreement within 1 %.  (With
+    1e-4 of strain the posterior drawer's forward step at 67 N crosses a kink of the curve,
+    where the stiffness of the contact changes (a face reaching the gate between the medial
+    condyle's arcs, or entering contact): the forward difference reads -33.1 mm per unit
+    strain there, the backward one and every smaller step -35.7, the exact value.)"""
     knee, test = acl_deficient_knee, TESTS[kind]
     levels, bundles = CASES[kind]
     q0, poses = stress_poses(knee, test, test.flexion_deg, levels)
@@ -50,8 +54,8 @@ def test_sensitivities_are_the_curves_derivatives(acl_deficient_knee, kind, tigh
         step = np.zeros(len(bundles))
         step[j] = 1e-3 * k0[j]
         numeric[:, j] = (curve(k0 + step, e0) - curve(k0 - step, e0)) / (2 * step[j])
-        step[j] = 1e-4
-        numeric[:, len(bundles) + j] = (curve(k0, e0 + step) - curve(k0, e0 - step)) / (2e-4)
+        step[j] = 2e-5
+        numeric[:, len(bundles) + j] = (curve(k0, e0 + step) - curve(k0, e0 - step)) / (2 * step[j])
     assert np.abs(exact[0]).max() == 0.0  # the unloaded level reads zero whatever the parameters
     assert np.abs(numeric).max() > 0.0  # the bundles do restrain this test
     assert np.abs(exact - numeric).max() <= 0.01 * np.abs(numeric).max()

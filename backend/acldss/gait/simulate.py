@@ -207,6 +207,16 @@ def central(knee: KneeModel, load: ExternalLoad, q_start: np.ndarray, load_from=
     return Instant(variant, load, q, rows), polytope, capacity, passive
 
 
+def _balanced(instant: Instant, activation: np.ndarray) -> tuple[np.ndarray, KneeModel]:
+    """A coordination's equilibrium; where Newton alone stalls (an extreme coordination
+    whose knee is near-singular), settled by the damped dynamics first, as the central
+    coordination is (slow, so only then)."""
+    try:
+        return instant.balanced(activation)
+    except ConvergenceError:
+        return Instant(instant.knee, instant.load, instant.q, instant.rows, settle=True).balanced(activation)
+
+
 def simulate_gait(knee: KneeModel, loads: KneeLoads, muscle_bounds: bool = True, samples: int = 0,
                   rng: np.random.Generator | None = None) -> GaitResult:
     """The strain intervals of every bundle of ``knee`` (and the muscles' force bounds, by
@@ -239,7 +249,7 @@ def simulate_gait(knee: KneeModel, loads: KneeLoads, muscle_bounds: bool = True,
         strains, forces, failed, residual, left_out = [], [], 0, 0.0, 0
         for a in members:
             try:
-                q, variant = instant.balanced(a)
+                q, variant = _balanced(instant, a)
             except ConvergenceError:
                 failed += 1
                 continue

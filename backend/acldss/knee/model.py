@@ -12,6 +12,7 @@ import json
 from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -98,29 +99,56 @@ def _coordinate_arrays(spec: KneeSpec):
     return lower, upper, damping
 
 
+class ContactBody(NamedTuple):
+    """One contact body of a condyle (femur frame, mm): a sphere, or a torus of tube radius
+    ``radius_mm`` about a circle of ``major_mm`` round z, meeting the faces on the
+    ``gate_normal`` side of the plane through ``gate_mm`` (a zero normal: every face)."""
+
+    center_mm: tuple
+    radius_mm: float
+    major_mm: float = 0.0
+    gate_mm: tuple = (0.0, 0.0, 0.0)
+    gate_normal: tuple = (0.0, 0.0, 0.0)
+
+
+def two_arcs(comp) -> tuple[ContactBody, ContactBody]:
+    """A two-arc condyle's bodies: the sphere behind the line through both centres, the
+    extension facet's torus in front of it (the side towards anterior)."""
+    facet, center = comp.extension_facet, np.array(comp.condyle_center_mm)
+    u = center - np.array(facet.center_mm)
+    u /= np.linalg.norm(u)
+    front = np.array([-u[1], u[0], 0.0])
+    front *= (np.sign(front[0]) or 1.0) / np.linalg.norm(front)
+    sphere = ContactBody(tuple(center), comp.condyle_radius_mm, 0.0, tuple(center), tuple(-front))
+    torus = ContactBody(tuple(facet.center_mm), comp.condyle_radius_mm, facet.radius_mm - comp.condyle_radius_mm,
+                  tuple(center), tuple(front))
+    return sphere, torus
+
+
 def _contact(spec: KneeSpec) -> ContactSurface:
     """The plateaus' faces (with their slabs' rim walls) and each meniscal horn's, every
     face with its foundation."""
     c = spec.contact
     cartilage = foundation_modulus(c.youngs_modulus_mpa * 1e6, c.poisson_ratio)
     meshes, compartment, modulus, thickness, meniscal = [], [], [], [], []
-    spheres = [(comp.condyle_center_mm, comp.condyle_radius_mm) for comp in c.compartments]
+    bodies = [ContactBody(comp.condyle_center_mm, comp.condyle_radius_mm) for comp in c.compartments]
     for k, comp in enumerate(c.compartments):
         layers = [(rimmed_plateau(comp), cartilage, c.thickness_mm, False)]
         if comp.meniscus is not None:
             m = comp.meniscus
             layers.append((meniscus_mesh(comp), foundation_modulus(m.youngs_modulus_mpa * 1e6, c.poisson_ratio),
                            m.thickness_mm, True))
-        # each of the condyle's spheres meets the compartment's faces: an extension facet is
-        # a further sphere with its own copy of them
+        # each of the condyle's arcs meets the compartment's faces on its side of the gate:
+        # an extension facet is a further body with its own copy of them
         facets = [k]
         if comp.extension_facet is not None:
-            facets.append(len(spheres))
-            spheres.append((comp.extension_facet.center_mm, comp.extension_facet.radius_mm))
-        for sphere in facets:
+            bodies[k], facet = two_arcs(comp)
+            facets.append(len(bodies))
+            bodies.append(facet)
+        for body in facets:
             for mesh, k_face, h_mm, horn in layers:
                 meshes.append(mesh)
-                compartment.append(np.full(len(mesh.faces), sphere))
+                compartment.append(np.full(len(mesh.faces), body))
                 modulus.append(np.full(len(mesh.faces), k_face))
                 thickness.append(np.full(len(mesh.faces), h_mm * MM))
                 meniscal.append(np.full(len(mesh.faces), horn))
@@ -128,8 +156,11 @@ def _contact(spec: KneeSpec) -> ContactSurface:
         centroids=np.concatenate([m.triangles_center for m in meshes]),
         areas=np.concatenate([m.area_faces for m in meshes]),
         compartment=np.concatenate(compartment),
-        sphere_centers=np.array([centre for centre, _ in spheres]) * MM,
-        sphere_radii=np.array([radius for _, radius in spheres]) * MM,
+        sphere_centers=np.array([b.center_mm for b in bodies]) * MM,
+        sphere_radii=np.array([b.radius_mm for b in bodies]) * MM,
+        major_radii=np.array([b.major_mm for b in bodies]) * MM,
+        gate_points=np.array([b.gate_mm for b in bodies]) * MM,
+        gate_normals=np.array([b.gate_normal for b in bodies], dtype=float),
         modulus=cartilage,
         thickness=c.thickness_mm * MM,
         nonlinear=c.law == "nonlinear",

@@ -149,15 +149,29 @@ class MeniscalHorn(SpecPart):
 
 
 class CondyleFacet(SpecPart):
-    """A second sphere of the same condyle: the medial condyle's distal "extension facet",
-    of a larger radius than its posterior "flexion facet" (Iwaki, Pinskerova & Freeman
-    2000), which stands proud of the flexion sphere only distally and anteriorly, so the
-    plateau meets it in the last degrees of extension.  Both spheres press on the plateau
-    (and meniscus) faces; where both touch (the facets' junction) their springs add."""
+    """The medial condyle's distal "extension facet": a sagittal arc of a larger radius than
+    the posterior "flexion facet" (the condyle sphere; Iwaki, Pinskerova & Freeman 2000).
+    The facet is a torus about the femur's medio-lateral axis through ``center_mm``, its
+    sagittal radius ``radius_mm`` and its coronal radius the condyle sphere's, limited to
+    the arc in front of the line through both centres; the sphere holds the arc behind it.
+    The two arcs are internally tangent where that line meets the surface (the junction),
+    so the surface has no step and no kink there."""
 
-    center_mm: Vec3 = Field(description="femur frame")
-    radius_mm: Positive
+    center_mm: Vec3 = Field(description="femur frame: the facet's sagittal centre")
+    radius_mm: Positive = Field(description="sagittal radius")
     source: str = ""
+
+
+def tangent_facet_center(condyle_center_mm, condyle_radius_mm: float, facet_radius_mm: float,
+                         junction_deg: float) -> list[float]:
+    """The facet centre whose arc meets the condyle sphere ``junction_deg`` behind straight
+    down (femur frame, seen from lateral) and is tangent to it there."""
+    offset, angle = facet_radius_mm - condyle_radius_mm, math.radians(junction_deg)
+    c = condyle_center_mm
+    return [c[0] + offset * math.sin(angle), c[1] + offset * math.cos(angle), c[2]]
+
+
+TANGENCY_MM = 1e-3  # how far a facet's centre may sit from tangency with its condyle sphere
 
 
 class Eminence(SpecPart):
@@ -204,7 +218,19 @@ class Compartment(SpecPart):
             raise ValueError("eminence.width_mm must be less than half the plateau's width")
         if self.meniscus is not None and self.meniscus.inner_height_mm > self.meniscus.rim_height_mm:
             raise ValueError("meniscus.inner_height_mm must not exceed rim_height_mm")
+        if self.extension_facet is not None:
+            self._facet_is_tangent(self.extension_facet)
         return self
+
+    def _facet_is_tangent(self, facet: CondyleFacet):
+        offset = [f - c for f, c in zip(facet.center_mm, self.condyle_center_mm, strict=True)]
+        if facet.radius_mm <= self.condyle_radius_mm:
+            raise ValueError("extension_facet.radius_mm must exceed condyle_radius_mm")
+        if abs(offset[2]) > TANGENCY_MM:
+            raise ValueError("extension_facet.center_mm must lie in the condyle centre's sagittal plane (same z)")
+        if abs(math.hypot(offset[0], offset[1]) - (facet.radius_mm - self.condyle_radius_mm)) > TANGENCY_MM:
+            raise ValueError("extension_facet.center_mm must lie radius_mm - condyle_radius_mm from the condyle "
+                             "centre: the facet's arc is tangent to the sphere where they meet")
 
 
 class Contact(SpecPart):

@@ -23,12 +23,20 @@ The mapping, element by element:
   cylinder OpenSim's wrap is the same shortest path (tangent, helix, tangent).  The patella
   point is a MovingPathPoint on the femur whose x and y are Sine functions of flexion:
   the engine's circle exactly.
-- Contact: per compartment, the condyle's cartilage sphere (and its extension facet's)
-  is a ContactSphere on the femur and the plateau a ContactMesh on the tibia, closed into
-  a slab (written beside the .osim as STL), the meniscal horn another ContactMesh (the
-  closed solid the engine's springs cover); an ElasticFoundationForce joins each sphere
-  to each surface with the surface's stiffness K/h (Pa/m), which is the engine's linear
-  law p = K d / h, and the same Hunt-Crossley dissipation.
+- Contact: per compartment, the plateau is a ContactMesh on the tibia, closed into a slab
+  (written beside the .osim as STL), and the meniscal horn another ContactMesh (the closed
+  solid the engine's springs cover); an ElasticFoundationForce joins the condyle to each
+  surface with the surface's stiffness K/h (Pa/m), which is the engine's linear law
+  p = K d / h, and the same Hunt-Crossley dissipation.  A one-arc condyle is a
+  ContactSphere on the femur.  A two-arc condyle (the extension facet's torus in front of
+  the flexion sphere) has no OpenSim geometry: it is a ContactMesh on the femur
+  (``knee.condyle_mesh``, OBJ), whose faces give the engine's depths to 1 um on average,
+  and its foundations are mesh on mesh.  Simbody then gives both meshes' faces springs and
+  halves each (areaScale 0.5): the condyle mesh's get stiffness 0 and the tibial
+  surface's twice K/h, so that the tibial faces alone press, at full stiffness, each along
+  its offset from the nearest point of the condyle mesh as the engine's press along the
+  arc's normal (the contact force agrees to 1 %; a sphere's exactly).  Every condyle goes
+  out half the onset ramp smaller (``contact.ONSET_M``).
   OpenSim's elastic foundation is linear only: a model with the nonlinear law is
   refused rather than silently changed.  Friction is zero, as in the engine.
 - Gravity: the model's vector (the femur frame is ground's).
@@ -43,6 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..knee.condyle_mesh import condyle_mesh
 from ..knee.contact import ONSET_M, foundation_modulus
 from ..knee.geometry import bone_meshes, closed_plateau, meniscus_mesh
 from ..knee.kinematics import COORDINATES, ROTATION_AXES
@@ -52,6 +61,10 @@ from ..knee.muscles import active_force_length, passive_force_length
 
 CURVE_MAX_LENGTH = 2.0  # normalised fibre length
 CURVE_POINTS = 1001
+# a condyle mesh goes out as OBJ, its vertices in metres to 0.1 nm: Simbody's STL reader
+# merges vertices within float precision through a map whose fuzzy order fails on a fine
+# irregular mesh (an unshared edge at 40,000 vertices), and STL's float32 is 2 nm
+OBJ_DIGITS = 10
 TRANSLATION_AXES = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 # OpenSim's SpatialTransform lists the rotations first: (coordinate index, axis)
 TRANSFORM_AXES = [(3 + i, ROTATION_AXES[i]) for i in range(3)] + [(i, TRANSLATION_AXES[i]) for i in range(3)]
@@ -257,32 +270,43 @@ def _sphere(geometry, name: str, center_m, radius_m):
     _add(sphere, "radius", radius_m)
 
 
-def _mesh(geometry, name: str, filename: str):
+def _mesh(geometry, name: str, filename: str, body: str = "tibia"):
     mesh = _add(geometry, "ContactMesh", name=name)
-    _add(mesh, "socket_frame", "/bodyset/tibia")
+    _add(mesh, "socket_frame", f"/bodyset/{body}")
     _add(mesh, "location", [0, 0, 0])
     _add(mesh, "orientation", [0, 0, 0])
     _add(mesh, "filename", filename)
 
 
-def _foundation(forces, name: str, sphere: str, mesh: str, stiffness: float, dissipation: float):
+def _foundation(forces, name: str, parameters: list[tuple[str, float]], dissipation: float):
+    """An elastic foundation whose ``parameters`` are (geometry names, stiffness) groups."""
     force = _add(forces, "ElasticFoundationForce", name=name)
     params = _objects(force, "ElasticFoundationForce::ContactParametersSet", "contact_parameters")
-    p = _add(params, "ElasticFoundationForce::ContactParameters")
-    _add(p, "geometry", f"{sphere} {mesh}")
-    _add(p, "stiffness", stiffness)
-    _add(p, "dissipation", dissipation)
-    for friction in ("static_friction", "dynamic_friction", "viscous_friction"):
-        _add(p, friction, 0.0)
+    for geometry, stiffness in parameters:
+        p = _add(params, "ElasticFoundationForce::ContactParameters")
+        _add(p, "geometry", geometry)
+        _add(p, "stiffness", stiffness)
+        _add(p, "dissipation", dissipation)
+        for friction in ("static_friction", "dynamic_friction", "viscous_friction"):
+            _add(p, friction, 0.0)
     _add(force, "transition_velocity", 0.1)
 
 
+def _write_mesh(mesh, out_dir: Path, stem: str, name: str, kind: str = "stl") -> Path:
+    path = out_dir / f"{stem}_{name}.{kind}"
+    mesh.export(path, **({"digits": OBJ_DIGITS, "include_normals": False} if kind == "obj" else {}))
+    return path
+
+
 def _contact(forces, geometry, model: KneeModel, out_dir: Path, stem: str) -> list[Path]:
-    """Per compartment: its condyle's spheres (flexion facet, and the extension facet if
-    any) on the femur, its plateau slab and meniscus solid on the tibia, and one elastic
-    foundation for every sphere-surface pair, each with the surface's stiffness."""
+    """Per compartment: its condyle on the femur (a sphere, or a two-arc condyle's mesh),
+    its plateau slab and meniscus solid on the tibia, and one elastic foundation for each
+    condyle-surface pair with the surface's stiffness.  OpenSim's foundation has no onset
+    ramp: its condyle, half the ramp smaller, gives our pressure on every face past the ramp
+    (contact.ONSET_M)."""
     c = model.contact
     nu = model.spec.contact.poisson_ratio
+    inset_m = 0.5 * ONSET_M
     written = []
     for k, comp in enumerate(model.spec.contact.compartments):
         surfaces = [(f"{comp.name}_plateau", closed_plateau(comp), c.modulus / c.thickness)]
@@ -291,22 +315,21 @@ def _contact(forces, geometry, model: KneeModel, out_dir: Path, stem: str) -> li
             stiffness = foundation_modulus(m.youngs_modulus_mpa * 1e6, nu) / (m.thickness_mm * 1e-3)
             surfaces.append((f"{comp.name}_meniscus", meniscus_mesh(comp), stiffness))
         for name, mesh, _ in surfaces:
-            path = out_dir / f"{stem}_{name}.stl"
-            mesh.export(path)
-            written.append(path)
-            _mesh(geometry, name, path.name)
-        spheres = [(f"{comp.name}_condyle", c.sphere_centers[k], c.sphere_radii[k])]
-        if comp.extension_facet is not None:
-            facet = comp.extension_facet
-            spheres.append((f"{comp.name}_extension_facet", np.array(facet.center_mm) * 1e-3, facet.radius_mm * 1e-3))
-        for sphere, center, radius in spheres:
-            # OpenSim's foundation has no onset ramp: its sphere, half the ramp smaller, gives
-            # our pressure on every face past the ramp (contact.ONSET_M)
-            _sphere(geometry, sphere, center, radius - 0.5 * ONSET_M)
-            for surface, _, stiffness in surfaces:
-                label = "" if surface.endswith("_plateau") else "_meniscus"
-                prefix = comp.name if sphere.endswith("_condyle") else f"{comp.name}_extension_facet"
-                _foundation(forces, f"{prefix}{label}_contact", sphere, surface, stiffness, c.dissipation)
+            written.append(_write_mesh(mesh, out_dir, stem, name))
+            _mesh(geometry, name, written[-1].name)
+        condyle = f"{comp.name}_condyle"
+        if comp.extension_facet is None:
+            _sphere(geometry, condyle, c.sphere_centers[k], c.sphere_radii[k] - inset_m)
+        else:
+            written.append(_write_mesh(condyle_mesh(comp, inset_m * 1e3), out_dir, stem, condyle, "obj"))
+            _mesh(geometry, condyle, written[-1].name, body="femur")
+        for surface, _, stiffness in surfaces:
+            label = "" if surface.endswith("_plateau") else "_meniscus"
+            if comp.extension_facet is None:
+                parameters = [(f"{condyle} {surface}", stiffness)]
+            else:  # mesh on mesh: only the tibial faces' springs, undoing Simbody's halving
+                parameters = [(condyle, 0.0), (surface, 2.0 * stiffness)]
+            _foundation(forces, f"{comp.name}{label}_contact", parameters, c.dissipation)
     return written
 
 

@@ -12,7 +12,9 @@ from a PrescribedController's constant; a MovingPathPoint whose x and y are Sine
 functions of flexion becomes the patella track; an ElasticFoundationForce between a
 ContactSphere on the femur and a ContactMesh on the tibia becomes a compartment, its
 plateau dimensions fitted to the mesh's upper faces and its modulus from the stiffness
-(K = stiffness x thickness).
+(K = stiffness x thickness); a ContactMesh on the femur instead of the sphere is a two-arc
+condyle, its sphere and extension facet fitted to the mesh (``fit_two_arcs``) and its
+tibial stiffness halved, as Simbody halves the springs of two meshes.
 
 Everything else is reported by name in ``ImportResult.not_imported``, never dropped in
 silence; what the file cannot say (landmarks, reference subject, cartilage thickness and
@@ -25,6 +27,7 @@ import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import trimesh
@@ -33,7 +36,7 @@ from scipy.optimize import least_squares
 from ..knee.contact import ONSET_M
 from ..knee.geometry import eminence_height, inner_sign, surface_height
 from ..knee.kinematics import COORDINATES
-from ..knee.schema import DEFAULT_MODEL, Eminence, KneeSpec, load_spec, parse_spec
+from ..knee.schema import DEFAULT_MODEL, Eminence, KneeSpec, load_spec, parse_spec, tangent_facet_center
 from .export import TRANSFORM_AXES
 
 MUSCLE_TYPES = ("RigidTendonMuscle", "Thelen2003Muscle", "Millard2012EquilibriumMuscle")
@@ -368,33 +371,136 @@ def fit_meniscus(mesh: trimesh.Trimesh, compartment: dict) -> dict:
             "radial_divisions": len(top) // arcs - 1, "arc_divisions": arcs - 1}
 
 
-def _foundations(reader: _Reader, geometry: dict) -> list[tuple[ET.Element, ET.Element, ET.Element, ET.Element]]:
-    """(force, parameters, femoral sphere, tibial mesh) of every elastic foundation that
-    joins a femoral ContactSphere to a ContactMesh at the tibia's origin."""
+ARC_TOLERANCE_MM = 0.005  # a face lies on an arc: its mean within this (99 % of condyle_mesh's are within 2.5 um)
+ROBUST_SCALES_MM = (1.0, 0.1, 0.01, ARC_TOLERANCE_MM)
+ARCS_EXPLAINED = 0.95  # the share of a condyle mesh's faces that must lie on its arcs (not: those across the gate)
+
+
+def _face_means(mesh: trimesh.Trimesh, distance) -> np.ndarray:
+    """Each face's mean signed distance (mm) from a surface, the surface's ``distance``
+    (points in mm): 1/4 of its vertices' mean and 3/4 of its centroid's, exact for a flat
+    face over a quadratic surface."""
+    vertices = mesh.vertices * 1e3
+    return 0.25 * distance(vertices)[mesh.faces].mean(axis=1) + 0.75 * distance(mesh.triangles_center * 1e3)
+
+
+def _sphere_distance(center, radius):
+    return lambda points: np.linalg.norm(points - center, axis=1) - radius
+
+
+def _torus_distance(center, radius, facet_radius, junction_deg):
+    """The facet's torus tangent to the sphere (center, radius) at ``junction_deg``."""
+    facet = np.array(tangent_facet_center(center, radius, facet_radius, junction_deg))
+
+    def distance(points):
+        offset = points - facet
+        return np.hypot(np.hypot(offset[:, 0], offset[:, 1]) - (facet_radius - radius), offset[:, 2]) - radius
+    return distance
+
+
+def _robust_fit(residuals, x0) -> tuple[np.ndarray, np.ndarray]:
+    """Parameters fitted to the faces a robust fit finds on the surface (residuals within
+    ARC_TOLERANCE_MM), and those faces.  The Cauchy loss ignores the faces far off (the
+    other arc's), and narrowing its scale from 1 mm lets the fit leave a start that all
+    faces miss."""
+    x = np.asarray(x0, dtype=float)
+    for scale in ROBUST_SCALES_MM:
+        x = least_squares(residuals, x, loss="cauchy", f_scale=scale).x
+    on = np.abs(residuals(x)) < ARC_TOLERANCE_MM
+    return least_squares(lambda y: residuals(y)[on], x).x, on
+
+
+def fit_two_arcs(mesh: trimesh.Trimesh) -> dict | None:
+    """A condyle's sphere and extension facet (mm, femur frame) from its closed mesh (m):
+    the inverse of ``knee.condyle_mesh``.  Fitted to the faces' means, which a mesh's
+    contact depths follow (``condyle_mesh`` lifts its vertices so that its faces lie on the
+    surface on average): the sphere to the faces a robust fit finds on one, then the facet,
+    exactly tangent to it, to the faces standing proud of it.  A mesh that is a sphere has
+    no facet; None where neither explains the mesh."""
+    vertices = mesh.vertices * 1e3
+    algebraic = np.linalg.lstsq(np.column_stack([2 * vertices, np.ones(len(vertices))]),
+                                (vertices ** 2).sum(axis=1), rcond=None)[0]
+    x0 = [*algebraic[:3], np.sqrt(algebraic[3] + algebraic[:3] @ algebraic[:3])]
+    sphere, on_sphere = _robust_fit(lambda x: _face_means(mesh, _sphere_distance(x[:3], x[3])), x0)
+    center, radius = sphere[:3], float(sphere[3])
+    fitted = {"condyle_center_mm": center.tolist(), "condyle_radius_mm": radius}
+    if on_sphere.mean() >= ARCS_EXPLAINED:
+        return fitted
+    # start from the circle through the proud faces' centroids near the sagittal plane
+    proud = (mesh.triangles_center * 1e3)[~on_sphere]
+    near = proud[np.abs(proud[:, 2] - center[2]) < radius / 4]
+    circle = np.linalg.lstsq(np.column_stack([2 * near[:, :2], np.ones(len(near))]), (near[:, :2] ** 2).sum(axis=1),
+                             rcond=None)[0]
+    offset = circle[:2] - center[:2]
+    x0 = [radius + np.hypot(*offset), np.degrees(np.arctan2(offset[0], offset[1]))]
+    candidates = np.flatnonzero(~on_sphere)
+    facet, _ = _robust_fit(lambda x: _face_means(mesh, _torus_distance(center, radius, *x))[candidates], x0)
+    facet_radius, junction = (float(v) for v in facet)
+    facet_center = np.array(tangent_facet_center(center, radius, facet_radius, junction))
+    # the gate: each face on the arc whose side of the plane through both centres it lies on
+    u = center[:2] - facet_center[:2]
+    front = np.array([-u[1], u[0], 0.0]) * (np.sign(-u[1]) or 1.0)
+    ahead = (mesh.triangles_center * 1e3 - center) @ front >= 0
+    residual = np.where(ahead, _face_means(mesh, _torus_distance(center, radius, facet_radius, junction)),
+                        _face_means(mesh, _sphere_distance(center, radius)))
+    if np.mean(np.abs(residual) < ARC_TOLERANCE_MM) < ARCS_EXPLAINED:
+        return None
+    return {**fitted, "extension_facet": {"center_mm": facet_center.tolist(), "radius_mm": facet_radius}}
+
+
+class _Foundation(NamedTuple):
+    force: ET.Element
+    condyle: ET.Element  # on the femur: a ContactSphere, or a ContactMesh (a two-arc condyle)
+    plate: ET.Element  # a ContactMesh on the tibia
+    stiffness: float  # of the tibial faces' springs as they act (Pa/m)
+    dissipation: float
+
+
+def _at_origin(geometry: ET.Element) -> bool:
+    placed = (_floats(geometry, "location", [0, 0, 0]), _floats(geometry, "orientation", [0, 0, 0]))
+    return not np.any(np.abs(placed) > 1e-12)
+
+
+def _foundations(reader: _Reader, geometry: dict) -> list[_Foundation]:
+    """Every elastic foundation that joins a femoral condyle (a ContactSphere, or a
+    ContactMesh at the femur's origin) to a ContactMesh at the tibia's origin.  Mesh on
+    mesh, Simbody gives both meshes springs and halves each: the tibial faces' act at half
+    their stiffness, and the condyle mesh's own (the exporter gives them none) are not
+    imported."""
     out = []
     for force in reader.components("ForceSet"):
         if force.tag != "ElasticFoundationForce":
             continue
-        params = force.find("ElasticFoundationForce__ContactParametersSet/objects/"
-                            "ElasticFoundationForce__ContactParameters")
-        names = (params.findtext("geometry", "") if params is not None else "").split()
-        parts = [geometry.get(n) for n in names]
-        sphere = next((g for g in parts if g is not None and g.tag == "ContactSphere"
-                       and reader.body_name(g.findtext("socket_frame")) == "femur"), None)
+        name = force.get("name")
+        params = {geometry_name: p for p in force.findall("ElasticFoundationForce__ContactParametersSet/objects/"
+                                                         "ElasticFoundationForce__ContactParameters")
+                  for geometry_name in p.findtext("geometry", "").split()}
+        parts = [geometry.get(n) for n in params]
+        condyle = next((g for g in parts if g is not None and g.tag in ("ContactSphere", "ContactMesh")
+                        and reader.body_name(g.findtext("socket_frame")) == "femur"), None)
         plate = next((g for g in parts if g is not None and g.tag == "ContactMesh"
                       and reader.body_name(g.findtext("socket_frame")) == "tibia"), None)
-        if sphere is None or plate is None or np.any(np.abs(_floats(plate, "location", [0, 0, 0])) > 1e-12):
-            reader.skipped.append(f"contact {force.get('name')}: only a femoral ContactSphere on a tibial "
-                                  "ContactMesh (at the tibia's origin) is imported")
+        if condyle is None or plate is None or not _at_origin(plate) or (
+                condyle.tag == "ContactMesh" and not _at_origin(condyle)):
+            reader.skipped.append(f"contact {name}: only a femoral ContactSphere or ContactMesh on a tibial "
+                                  "ContactMesh (the meshes at their bodies' origins) is imported")
             continue
-        out.append((force, params, sphere, plate))
+        on_plate = params[plate.get("name")]
+        stiffness = float(on_plate.findtext("stiffness"))
+        if condyle.tag == "ContactMesh":
+            stiffness *= 0.5
+            own = float(params[condyle.get("name")].findtext("stiffness"))
+            if own:
+                reader.skipped.append(f"contact {name}: the condyle mesh's own springs (stiffness {own:g}) are not "
+                                      "imported; the engine's springs are the tibial faces'")
+        out.append(_Foundation(force, condyle, plate, stiffness, float(on_plate.findtext("dissipation"))))
     return out
 
 
-def _load_mesh(reader: _Reader, plate: ET.Element, force_name: str) -> trimesh.Trimesh | None:
-    mesh_path = reader.path.parent / plate.findtext("filename")
+def _load_mesh(reader: _Reader, element: ET.Element, force_name: str) -> trimesh.Trimesh | None:
+    mesh_path = reader.path.parent / element.findtext("filename")
     if not mesh_path.exists():
-        mesh_path = reader.path.parent / "Geometry" / plate.findtext("filename")
+        mesh_path = reader.path.parent / "Geometry" / element.findtext("filename")
     try:
         return trimesh.load(mesh_path, force="mesh")
     except (OSError, ValueError) as err:
@@ -402,52 +508,71 @@ def _load_mesh(reader: _Reader, plate: ET.Element, force_name: str) -> trimesh.T
         return None
 
 
+def _condyle(reader: _Reader, condyle: ET.Element, force_name: str) -> dict | None:
+    """A compartment's condyle fields: a sphere's centre and radius, or a mesh's two arcs
+    fitted, each radius half the onset ramp larger than OpenSim's (the exporter's inverse:
+    a facet's centre, tangent, stays)."""
+    if condyle.tag == "ContactSphere":
+        return {"condyle_center_mm": [x * 1e3 for x in _floats(condyle, "location")],
+                "condyle_radius_mm": _condyle_radius_mm(condyle)}
+    mesh = _load_mesh(reader, condyle, force_name)
+    fitted = None if mesh is None else fit_two_arcs(mesh)
+    if fitted is None:
+        if mesh is not None:
+            reader.skipped.append(f"contact {force_name}: condyle mesh {condyle.findtext('filename')} is not a "
+                                  "sphere with a tangent extension facet; not imported")
+        return None
+    grow = 0.5 * ONSET_M * 1e3
+    fitted["condyle_radius_mm"] += grow
+    if "extension_facet" in fitted:
+        fitted["extension_facet"].update(radius_mm=fitted["extension_facet"]["radius_mm"] + grow,
+                                         source=f"imported from {reader.path.name}: fitted to "
+                                                f"{condyle.findtext('filename')}")
+    return fitted
+
+
 def _contact(reader: _Reader) -> tuple[dict, list[str]]:
-    """Compartments from the elastic foundations: a new sphere on a new mesh is a condyle on
-    its plateau; a condyle's sphere on a further mesh is its meniscal horn; a further
-    sphere on a plateau is that condyle's extension facet."""
+    """Compartments from the elastic foundations: a new condyle on a new mesh is a condyle
+    on its plateau (a condyle mesh its two arcs), and that condyle on a further mesh is its
+    meniscal horn."""
     geometry = {g.get("name"): g for g in reader.components("ContactGeometrySet")}
     generic = reader.generic.contact
     nu, h = generic.poisson_ratio, generic.thickness_mm
     generic_meniscus = next((c.meniscus for c in generic.compartments if c.meniscus is not None), None)
     compartments, stiffness, dissipation, used = [], [], [], set()
-    by_sphere, by_plateau = {}, {}
-    for force, params, sphere, plate in _foundations(reader, geometry):
-        name = re.sub(r"_contact$", "", force.get("name"))
-        sphere_name, mesh_name = sphere.get("name"), plate.get("name")
-        known = by_sphere.get(sphere_name) or by_plateau.get(mesh_name)
-        mesh = None if mesh_name in by_plateau or (known and known.get("meniscus_mesh") == mesh_name) else (
-            _load_mesh(reader, plate, force.get("name")))
-        if known is None:
+    by_condyle, plateaus = {}, set()
+    for f in _foundations(reader, geometry):
+        force_name = f.force.get("name")
+        condyle_name, mesh_name = f.condyle.get("name"), f.plate.get("name")
+        known = by_condyle.get(condyle_name)
+        if known is None and mesh_name not in plateaus:
+            mesh = _load_mesh(reader, f.plate, force_name)
+            shape = None if mesh is None else _condyle(reader, f.condyle, force_name)
+            if shape is None:
+                continue
+            kind = "sphere" if f.condyle.tag == "ContactSphere" else f"condyle fitted to {f.condyle.findtext('filename')}"
+            comp = {"name": re.sub(r"_contact$", "", force_name), **shape, **fit_plateau(mesh),
+                    "source": f"imported from {reader.path.name}: {kind}, and plateau fitted to "
+                              f"{f.plate.findtext('filename')}"}
+            compartments.append(comp)
+            by_condyle[condyle_name] = comp
+            plateaus.add(mesh_name)
+            stiffness.append(f.stiffness)
+            dissipation.append(f.dissipation)
+        elif known is not None and "meniscus" not in known and mesh_name not in plateaus:
+            mesh = _load_mesh(reader, f.plate, force_name)
             if mesh is None:
                 continue
-            comp = {"name": name, "condyle_center_mm": [x * 1e3 for x in _floats(sphere, "location")],
-                    "condyle_radius_mm": _condyle_radius_mm(sphere), **fit_plateau(mesh),
-                    "source": f"imported from {reader.path.name}: sphere, and plateau fitted to "
-                              f"{plate.findtext('filename')}"}
-            compartments.append(comp)
-            by_sphere[sphere_name], by_plateau[mesh_name] = comp, comp
-            stiffness.append(float(params.findtext("stiffness")))
-            dissipation.append(float(params.findtext("dissipation")))
-        elif sphere_name in by_sphere and mesh is not None and "meniscus" not in known:
             thickness = generic_meniscus.thickness_mm if generic_meniscus else h
-            modulus = float(params.findtext("stiffness")) * thickness * 1e-3  # K = stiffness x h
+            modulus = f.stiffness * thickness * 1e-3  # K = stiffness x h
             known["meniscus"] = {**fit_meniscus(mesh, known), "thickness_mm": thickness,
                                  "youngs_modulus_mpa": modulus * (1 + nu) * (1 - 2 * nu) / (1 - nu) / 1e6,
-                                 "source": f"imported from {reader.path.name}: fitted to {plate.findtext('filename')}"}
-            known["meniscus_mesh"] = mesh_name
-        elif mesh_name in by_plateau and sphere_name not in by_sphere and "extension_facet" not in known:
-            known["extension_facet"] = {"center_mm": [x * 1e3 for x in _floats(sphere, "location")],
-                                        "radius_mm": _condyle_radius_mm(sphere),
-                                        "source": f"imported from {reader.path.name}"}
-            by_sphere[sphere_name] = known
-        elif not (sphere_name in by_sphere and known.get("meniscus_mesh") == mesh_name):
-            reader.skipped.append(f"contact {force.get('name')}: a third surface or sphere of one compartment; "
-                                  "not imported")
+                                 "source": f"imported from {reader.path.name}: fitted to {f.plate.findtext('filename')}"}
+        else:
+            reader.skipped.append(f"contact {force_name}: a second condyle on a plateau, or a third surface of one "
+                                  "condyle; not imported")
             continue
-        used.update((sphere_name, mesh_name))
-    for comp in compartments:
-        comp.pop("meniscus_mesh", None)
+        used.update((condyle_name, mesh_name))
     for name in geometry:
         if name not in used:
             reader.skipped.append(f"contact geometry {name}: not part of an imported contact")
