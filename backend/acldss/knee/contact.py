@@ -165,10 +165,25 @@ def _law_depth(depth):
 
 
 @njit(cache=True, inline="always")
-def _clear_of(cell_center, cell_radius, body_center, body_radius):
-    """Whether a cell's bounding sphere lies outside the body's: none of its faces touch."""
-    gx, gy, gz = cell_center[0] - body_center[0], cell_center[1] - body_center[1], cell_center[2] - body_center[2]
-    return np.sqrt(gx * gx + gy * gy + gz * gz) - cell_radius >= body_radius
+def _torus_point(cx, cy, cz, s, axis, major):
+    """The torus' circle point nearest the face (in the face's half-plane about the axis)."""
+    vx, vy, vz = cx - s[0], cy - s[1], cz - s[2]
+    h = vx * axis[0] + vy * axis[1] + vz * axis[2]
+    wx, wy, wz = vx - h * axis[0], vy - h * axis[1], vz - h * axis[2]
+    scale = major / np.sqrt(wx * wx + wy * wy + wz * wz)
+    return s[0] + scale * wx, s[1] + scale * wy, s[2] + scale * wz
+
+
+@njit(cache=True, inline="always")
+def _clear_of(cell_center, cell_radius, body_center, axis, major, radius):
+    """Whether a cell's bounding sphere lies outside the body (a sphere, or every point
+    within ``radius`` of the torus' circle): none of its faces touch."""
+    cx, cy, cz = cell_center[0], cell_center[1], cell_center[2]
+    qx, qy, qz = body_center[0], body_center[1], body_center[2]
+    if major > 0.0:
+        qx, qy, qz = _torus_point(cx, cy, cz, body_center, axis, major)
+    gx, gy, gz = cx - qx, cy - qy, cz - qz
+    return np.sqrt(gx * gx + gy * gy + gz * gz) - cell_radius >= radius
 
 
 @njit(cache=True, inline="always")
@@ -211,16 +226,6 @@ def _cell_side(cell_center, cell_radius, gate, normal):
     return 0
 
 
-@njit(cache=True, inline="always")
-def _torus_point(cx, cy, cz, s, axis, major):
-    """The torus' circle point nearest the face (in the face's half-plane about the axis)."""
-    vx, vy, vz = cx - s[0], cy - s[1], cz - s[2]
-    h = vx * axis[0] + vy * axis[1] + vz * axis[2]
-    wx, wy, wz = vx - h * axis[0], vy - h * axis[1], vz - h * axis[2]
-    scale = major / np.sqrt(wx * wx + wy * wy + wz * wz)
-    return s[0] + scale * wx, s[1] + scale * wy, s[2] + scale * wz
-
-
 @njit(cache=True)
 def contact_wrench(R, p, lin, omega, moving, every_face, c, depth, pressure, force, moment):
     """Force and moment (about the tibia origin, femur frame) of all faces on the tibia.
@@ -245,8 +250,8 @@ def contact_wrench(R, p, lin, omega, moving, every_face, c, depth, pressure, for
         k = cell_compartment[cell]
         first, last = cell_start[cell], cell_start[cell + 1]
         side = _cell_side(cell_center[cell], cell_radius[cell], gates[k], gate_normals[k])
-        if not every_face and (side < 0 or _clear_of(cell_center[cell], cell_radius[cell], centers[k],
-                                                     radii[k] + majors[k])):
+        if not every_face and (side < 0 or _clear_of(cell_center[cell], cell_radius[cell], centers[k], axis,
+                                                     majors[k], radii[k])):
             continue
         if side < 0:
             for index in range(first, last):
@@ -327,13 +332,13 @@ def contact_stiffness(R, p, dR, d2R, c, tau, jac):
     centers, gates, gate_normals, axis = np.empty((n_k, 3)), np.empty((n_k, 3)), np.empty((n_k, 3)), np.empty(3)
     _bodies_in_tibia(R, p, c, centers, gates, gate_normals, axis)
     forces, stiff = np.zeros((n_k, 3)), np.zeros((n_k, 3, 3))
-    torus = _TorusSums(np.zeros(3), np.zeros(3), np.zeros((3, 3)), np.zeros((6, 6)), np.empty(3), np.empty(6))
+    torus = _TorusSums(np.zeros(3), np.zeros(3), np.zeros((3, 3)), np.zeros((6, 6)), np.empty(3), np.empty((3, 6)))
     any_torus = False
     for cell in range(cell_start.shape[0] - 1):
         k = cell_compartment[cell]
         s = centers[k]
         side = _cell_side(cell_center[cell], cell_radius[cell], gates[k], gate_normals[k])
-        if side < 0 or _clear_of(cell_center[cell], cell_radius[cell], s, radii[k] + majors[k]):
+        if side < 0 or _clear_of(cell_center[cell], cell_radius[cell], s, axis, majors[k], radii[k]):
             continue
         if majors[k] > 0.0:
             any_torus = True
@@ -409,18 +414,25 @@ class _TorusSums(NamedTuple):
     outer: np.ndarray
     lines: np.ndarray
     rho: np.ndarray  # scratch: a face's position relative to the tibia origin
-    ell: np.ndarray  # scratch: a line's six coordinates
+    ell: np.ndarray  # scratch: three lines' six coordinates
 
 
 @njit(cache=True, inline="always")
-def _add_line(lines, weight, vx, vy, vz, rho, ell):
-    """lines += weight l l^T for the line l = (v, rho x v) (``ell``: scratch for l)."""
-    ell[0], ell[1], ell[2] = vx, vy, vz
-    ell[3], ell[4], ell[5] = rho[1] * vz - rho[2] * vy, rho[2] * vx - rho[0] * vz, rho[0] * vy - rho[1] * vx
+def _set_line(ell, row, vx, vy, vz, rho):
+    """Row ``row`` of ``ell``: the line l = (v, rho x v)."""
+    ell[row, 0], ell[row, 1], ell[row, 2] = vx, vy, vz
+    ell[row, 3] = rho[1] * vz - rho[2] * vy
+    ell[row, 4] = rho[2] * vx - rho[0] * vz
+    ell[row, 5] = rho[0] * vy - rho[1] * vx
+
+
+@njit(cache=True, inline="always")
+def _add_lines(lines, k0, k1, k2, ell):
+    """lines += sum_i k_i l_i l_i^T over the three lines in ``ell`` (upper triangle)."""
     for a in range(6):
-        wa = weight * ell[a]
+        w0, w1, w2 = k0 * ell[0, a], k1 * ell[1, a], k2 * ell[2, a]
         for b in range(a, 6):
-            lines[a, b] += wa * ell[b]
+            lines[a, b] += w0 * ell[0, b] + w1 * ell[1, b] + w2 * ell[2, b]
 
 
 @njit(cache=True)
@@ -473,9 +485,11 @@ def _torus_faces(R, p, c, k, first, last, across, gate, gate_normal, center_t, a
         sums.outer[2, 0] += w * nz * cx
         sums.outer[2, 1] += w * nz * cy
         sums.outer[2, 2] += w * nz * cz
-        _add_line(sums.lines, slope, nx, ny, nz, rho, sums.ell)
-        _add_line(sums.lines, -w / dist, n_z * ux, n_z * uy, -n_r, rho, sums.ell)
-        _add_line(sums.lines, -w * n_r / r, -uy, ux, 0.0, rho, sums.ell)
+        ell = sums.ell
+        _set_line(ell, 0, nx, ny, nz, rho)
+        _set_line(ell, 1, n_z * ux, n_z * uy, -n_r, rho)
+        _set_line(ell, 2, -uy, ux, 0.0, rho)
+        _add_lines(sums.lines, slope, -w / dist, -w * n_r / r, ell)
 
 
 @njit(cache=True)
