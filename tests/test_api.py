@@ -41,7 +41,9 @@ def test_whole_flow_from_patient_to_plan(service, clinician, patient):
     tests = clinician.get(f"/api/v1/patients/{pid}/lachman-tests").json()
     assert tests["total"] == 2 and tests["items"][0]["points"][1]["anterior_translation_mm"] == 3.4
 
-    started = clinician.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 2})
+    # four starts: with two, both end on the pPCL's search bound for this patient (a local
+    # optimum at 0.22 mm RMS, refused as on a bound); four find the fit (0.12 mm)
+    started = clinician.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 4})
     assert started.status_code == 202 and started.headers["location"] == started.json()["status_url"]
     job = wait_for(clinician, started.json()["status_url"])
     assert job["status"] == "succeeded", job
