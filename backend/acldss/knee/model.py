@@ -111,14 +111,19 @@ class ContactBody(NamedTuple):
     gate_normal: tuple = (0.0, 0.0, 0.0)
 
 
+def gate_normal(condyle_center, facet_center) -> np.ndarray:
+    """The unit normal of the gate between a condyle's arcs, towards the facet's side: in the
+    sagittal plane, perpendicular to the line through both centres, pointing anteriorly."""
+    u = np.subtract(condyle_center, facet_center)[:2]
+    front = np.array([-u[1], u[0], 0.0])
+    return front * (np.sign(front[0]) or 1.0) / np.linalg.norm(front)
+
+
 def two_arcs(comp) -> tuple[ContactBody, ContactBody]:
     """A two-arc condyle's bodies: the sphere behind the line through both centres, the
     extension facet's torus in front of it (the side towards anterior)."""
     facet, center = comp.extension_facet, np.array(comp.condyle_center_mm)
-    u = center - np.array(facet.center_mm)
-    u /= np.linalg.norm(u)
-    front = np.array([-u[1], u[0], 0.0])
-    front *= (np.sign(front[0]) or 1.0) / np.linalg.norm(front)
+    front = gate_normal(center, facet.center_mm)
     sphere = ContactBody(tuple(center), comp.condyle_radius_mm, 0.0, tuple(center), tuple(-front))
     torus = ContactBody(tuple(facet.center_mm), comp.condyle_radius_mm, facet.radius_mm - comp.condyle_radius_mm,
                   tuple(center), tuple(front))

@@ -36,6 +36,7 @@ from scipy.optimize import least_squares
 from ..knee.contact import ONSET_M
 from ..knee.geometry import eminence_height, inner_sign, surface_height
 from ..knee.kinematics import COORDINATES
+from ..knee.model import gate_normal
 from ..knee.schema import DEFAULT_MODEL, Eminence, KneeSpec, load_spec, parse_spec, tangent_facet_center
 from .export import TRANSFORM_AXES
 
@@ -438,9 +439,7 @@ def fit_two_arcs(mesh: trimesh.Trimesh) -> dict | None:
     facet_radius, junction = (float(v) for v in facet)
     facet_center = np.array(tangent_facet_center(center, radius, facet_radius, junction))
     # the gate: each face on the arc whose side of the plane through both centres it lies on
-    u = center[:2] - facet_center[:2]
-    front = np.array([-u[1], u[0], 0.0]) * (np.sign(-u[1]) or 1.0)
-    ahead = (mesh.triangles_center * 1e3 - center) @ front >= 0
+    ahead = (mesh.triangles_center * 1e3 - center) @ gate_normal(center, facet_center) >= 0
     residual = np.where(ahead, _face_means(mesh, _torus_distance(center, radius, facet_radius, junction)),
                         _face_means(mesh, _sphere_distance(center, radius)))
     if np.mean(np.abs(residual) < ARC_TOLERANCE_MM) < ARCS_EXPLAINED:
