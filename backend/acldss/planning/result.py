@@ -4,9 +4,10 @@ batch read.  Stored plans are JSON; ``PlanResult.model_validate`` reads them bac
 from __future__ import annotations
 
 import numpy as np
-from pydantic import BaseModel, model_validator
+from pydantic import BaseModel, computed_field, model_validator
 
 from .candidates import Candidate, Kind, Offset2, Offset3, PlanOptions, Pretension, RestingLength
+from .naming import candidate_name
 
 
 class LachmanCurve(BaseModel):
@@ -118,6 +119,13 @@ class CandidateResult(Assessment):
         if isinstance(data, dict) and "kind" not in data:
             data = {**data, "kind": "single" if data.get("bundles") == 1 else "double", "kept_native": []}
         return data
+
+    @computed_field
+    @property
+    def name(self) -> str:
+        """The candidate in a surgeon's words (``planning.naming``): what a person reads
+        wherever the id would otherwise show; stored with the result."""
+        return candidate_name(self)
 
     def candidate(self) -> Candidate:
         tension = (Pretension(pretension_n=self.pretension_n, fixation_flexion_deg=self.fixation_flexion_deg)

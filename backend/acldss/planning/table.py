@@ -5,10 +5,8 @@ from __future__ import annotations
 
 from itertools import groupby
 
+from .naming import KIND_LABEL
 from .result import CandidateResult, PlanResult
-
-KIND_LABEL = {"single": "single bundle", "double": "double bundle",
-              "am_augmentation": "anteromedial augmentation (native pACL kept)"}
 
 
 def _setting(entry: CandidateResult) -> tuple:

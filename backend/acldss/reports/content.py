@@ -32,6 +32,7 @@ def digest(data) -> str:
 class TopCandidate(BaseModel):
     rank: int
     id: str
+    name: str = ""  # in a surgeon's words (planning.naming); empty in reports made before it
     strain_error: float
     difference_from_intact_mm: float
     ikdc_grade: str
@@ -79,6 +80,7 @@ class ReportContent(BaseModel):
     calibration: FitSummary
     reference: ReferenceLachman
     recommended: str
+    recommended_name: str = ""  # the recommended candidate in a surgeon's words (planning.naming)
     top: list[TopCandidate]
     table_3_4: StrainErrorGrid
     curves: ReportCurves
@@ -102,8 +104,8 @@ def report_content(code: str, patient: Patient, tests: list[ExamTest], mri: MriL
     reference = plan.reference
     return ReportContent(
         code=code, date=report_date, inputs=inputs, calibration=FitSummary(**dict(calibration)),
-        reference=reference.lachman, recommended=best.id,
-        top=[TopCandidate(rank=c.rank, id=c.id, strain_error=c.ranking_error, tibial_position_pct=c.tibial_position_pct,
+        reference=reference.lachman, recommended=best.id, recommended_name=best.name,
+        top=[TopCandidate(rank=c.rank, id=c.id, name=c.name, strain_error=c.ranking_error, tibial_position_pct=c.tibial_position_pct,
                           difference_from_intact_mm=c.lachman.difference_from_intact_mm, ikdc_grade=c.lachman.ikdc_grade,
                           gait_peak_graft_strain=c.activities["gait"].peak_graft_strain,
                           gait_peak_graft_strain_interval=c.activities["gait"].peak_graft_strain_interval, why=c.why,

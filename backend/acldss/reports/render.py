@@ -213,10 +213,11 @@ def _summary_lines(c: ReportContent) -> list[str]:
     lines.append(f"Calibration: fit RMS {c.calibration.rms_mm:.2f} mm{rotation}; {c.calibration.starts} starts; "
                  f"{len(c.calibration.identifiable)} of {len(c.calibration.identifiable) + len(c.calibration.unidentifiable)}"
                  " parameters identifiable.")
-    lines.append(f"Recommended: {c.recommended}. Intact knee: {c.reference.att_134_mm:.1f} mm at 134 N.")
+    lines.append(f"Recommended: {c.recommended_name or c.recommended} ({c.recommended}). "
+                 f"Intact knee: {c.reference.att_134_mm:.1f} mm at 134 N.")
     if c.uncertainty:
         lines.append("Uncertainty: " + c.uncertainty.summary)
-    lines += [f"#{t.rank} {t.id}: {t.why}" for t in c.top]
+    lines += [f"#{t.rank} {t.name or t.id} ({t.id}): {t.why}" for t in c.top]
     pv = c.provenance
     lines.append(f"Provenance: acldss {pv.acldss_version}, inputs {pv.inputs_hash}, calibrated model "
                  f"{pv.calibrated_model_hash}, plan {pv.plan_hash}, {pv.date}.")

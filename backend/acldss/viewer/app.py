@@ -77,9 +77,12 @@ class PlanViewer:
         self.lachman_text = gui.add_markdown("")
         self.numbers = gui.add_markdown("")
         self.legend = gui.add_markdown(_legend())
+        # uPlot reads an x axis as UNIX time unless told otherwise: flexion is in degrees
         self.plot = gui.add_uplot(data=(np.zeros(2), np.zeros(2), np.zeros(2)), series=(
-            {"label": "flexion (deg)"}, {"label": "graft AM", "stroke": "red"}, {"label": "intact aACL", "stroke": "blue"}),
-            aspect=1.6)
+            {"label": "flexion (°)"}, {"label": "graft AM (%)", "stroke": "red"},
+            {"label": "intact aACL (%)", "stroke": "blue"}),
+            title="Strain against flexion", scales={"x": {"time": False}},
+            axes=({"label": "flexion (°)"}, {"label": "strain (%)"}), aspect=1.6)
         self.dropdown.on_update(lambda _: self.select(self.dropdown.value))
         self.slider.on_update(lambda _: self.pose(self.slider.value))
         self.intact.on_update(lambda _: self.pose(self.flexion_deg))
@@ -135,8 +138,8 @@ class PlanViewer:
             f"({lach.difference_from_intact_mm:+.1f} vs intact, IKDC {lach.ikdc_grade}) · gait peak graft strain "
             f"{gait.peak_graft_strain * 100:.1f} %, slack {gait.slack_fraction * 100:.0f} %\n\n{c.why}")
         angles = np.arange(0.0, 81.0, 2.0)
-        self.plot.data = (angles, c.curves.strain_at("graft_AM", angles),
-                          self.scene.plan.reference.curves.strain_at("aACL", angles))
+        self.plot.data = (angles, 100.0 * c.curves.strain_at("graft_AM", angles),
+                          100.0 * self.scene.plan.reference.curves.strain_at("aACL", angles))
 
     def _lachman(self) -> None:
         force = float(self.force.value)
