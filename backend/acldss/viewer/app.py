@@ -133,7 +133,7 @@ class PlanViewer:
         c = self.scene.by_id[self.candidate_id]
         lach, gait = c.lachman, c.activities["gait"]
         self.numbers.content = (
-            f"**{c.id}** — rank {c.rank} of {len(self.scene.candidates)}{' (Pareto)' if c.pareto else ''}\n\n"
+            f"**{c.name}** ({c.id}) — rank {c.rank} of {len(self.scene.candidates)}{' (Pareto)' if c.pareto else ''}\n\n"
             f"strain error {c.ranking_error:.2f} · Lachman 134 N {lach.att_134_mm:.1f} mm "
             f"({lach.difference_from_intact_mm:+.1f} vs intact, IKDC {lach.ikdc_grade}) · gait peak graft strain "
             f"{gait.peak_graft_strain * 100:.1f} %, slack {gait.slack_fraction * 100:.0f} %\n\n{c.why}")
