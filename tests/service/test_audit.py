@@ -121,6 +121,14 @@ def test_every_route_writes_its_audit_row(service):
     made = walk.call(admin, "POST", "/api/v1/users", expect=201,
                      json={"username": "audit-new", "password": "another-long-password", "role": "clinician"}).json()
     walk.call(admin, "PATCH", "/api/v1/users/{user_id}", f"/api/v1/users/{made['id']}", json={"disabled": True})
+    walk.call(admin, "GET", "/api/v1/users")
+    walk.call(admin, "GET", "/api/v1/audit", params={"patient_id": pid})
+    walk.call(admin, "GET", "/api/v1/audit.csv", params={"action": "delete"})
+    forced = walk.call(admin, "POST", "/api/v1/users", expect=201, json={
+        "username": "audit-forced", "password": "another-long-password", "must_change_password": True}).json()
+    walk.call(doctor, "POST", "/api/v1/auth/password-change", json={
+        "username": forced["username"], "current_password": "another-long-password",
+        "new_password": "a-newer-long-password"})
     walk.call(doctor, "POST", "/api/v1/users/me/password", expect=204,
               json={"current_password": "a-long-password", "new_password": "a-newer-long-password"})
     walk.call(doctor, "POST", "/api/v1/auth/token", data={"username": "audit-dr", "password": "a-newer-long-password"})

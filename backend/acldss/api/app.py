@@ -22,7 +22,7 @@ from .engine import EngineBusy, EngineTimeout
 from .frontend import mount as mount_frontend
 from .middleware import BodyLimit, ListenerGate, SecurityHeaders
 from .openapi import document_common_errors
-from .routers import auth, jobs, models, patients, plan_candidates, reports, viewer, whatif
+from .routers import audit, auth, jobs, models, patients, plan_candidates, reports, viewer, whatif
 from .schemas import Health, Readiness
 
 log = logging.getLogger("acldss.api")
@@ -48,8 +48,8 @@ def create_app() -> FastAPI:
     app.add_middleware(BodyLimit, limit=settings().max_body_bytes)
     app.add_middleware(ListenerGate)  # a path on the wrong listener reaches nothing
     app.add_middleware(SecurityHeaders)  # outermost: the 413s and the gate's 404s carry them too
-    for router in (auth.router, patients.router, jobs.router, models.router, reports.router, viewer.router,
-                   whatif.router, plan_candidates.router):
+    for router in (auth.router, audit.router, patients.router, jobs.router, models.router, reports.router,
+                   viewer.router, whatif.router, plan_candidates.router):
         app.include_router(router)
 
     @app.exception_handler(OperationalError)

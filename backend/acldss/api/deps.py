@@ -135,12 +135,21 @@ CurrentUser = Annotated[Caller, Depends(credential)]
 SessionDep = Annotated[Session, Depends(db, scope="function")]
 
 
-async def admin(user: CurrentUser, request: Request, session: SessionDep) -> Caller:
-    """The caller if an admin; a clinician's try is refused (403) and audited."""
-    if user.role != Role.ADMIN:
-        audit_refusal(session, user.id, ACTIONS.get(request.method, "read"), "user", request.path_params.get("user_id"))
-        raise HTTPException(status.HTTP_403_FORBIDDEN, "only an admin may do this")
-    return user
+def admin_of(resource: str):
+    """A dependency: the caller if an admin; a clinician's try at ``resource`` is refused
+    (403) and audited as a refusal of that resource."""
+
+    async def admin_only(user: CurrentUser, request: Request, session: SessionDep) -> Caller:
+        if user.role != Role.ADMIN:
+            audit_refusal(session, user.id, ACTIONS.get(request.method, "read"), resource,
+                          request.path_params.get("user_id"))
+            raise HTTPException(status.HTTP_403_FORBIDDEN, "only an admin may do this")
+        return user
+
+    return admin_only
+
+
+admin = admin_of("user")
 
 
 AUDIT_ROWS, REFUSALS = "acldss.audit_rows", "acldss.refusals"

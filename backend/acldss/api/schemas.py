@@ -11,6 +11,7 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    ValidationInfo,
     computed_field,
     create_model,
     model_validator,
@@ -18,7 +19,7 @@ from pydantic import (
 
 from ..calibration.inputs import EXAM_TEST_SCHEMAS, ExamTest, LachmanTest, MriLengths, PatientIn
 from ..db.accounts import MIN_PASSWORD_LENGTH, password_problem
-from ..db.models import JobKind, JobStatus, Role, as_utc
+from ..db.models import JobKind, JobStatus, Outcome, Role, as_utc
 from ..planning.candidates import PlanOptions
 from ..protocols.lachman import DEFAULT_FORCES_N
 from ..reports.batch import ReportRow
@@ -36,7 +37,8 @@ Moment = Annotated[datetime, AfterValidator(_in_utc)]
 
 ERRORS = {400: "the body could not be read as the declared content type (not UTF-8 JSON, or not a form)",
           401: "not logged in, or the token is unknown, expired or revoked, or its user disabled",
-          403: "forbidden: only an admin may do this, or the current password is wrong",
+          403: "forbidden: only an admin may do this, or the current password is wrong, or the password must be "
+               "changed before a log-in (POST /api/v1/auth/password-change)",
           404: "no such resource, or not yours (so its existence does not leak)",
           409: "the request conflicts with the resource's state", 413: "the request body is too large",
           429: "too many attempts, or too many jobs of yours queued or running: wait the Retry-After header's "
@@ -205,11 +207,17 @@ def _usable(password: str) -> str:
     return password
 
 
+Username = Annotated[str, Field(min_length=3, max_length=64, pattern=r"^[A-Za-z0-9._-]+$")]
+
+
 class UserIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    username: Annotated[str, Field(min_length=3, max_length=64, pattern=r"^[A-Za-z0-9._-]+$")]
+    username: Username
     password: Annotated[Password, AfterValidator(_usable)]
     role: Role = Role.CLINICIAN
+    must_change_password: bool = Field(
+        False, description="the user must choose a new password before their first log-in (POST "
+                           "/api/v1/auth/password-change): for an account whose first password an admin chose")
 
 
 class UserOut(BaseModel):
@@ -217,19 +225,63 @@ class UserOut(BaseModel):
     username: str
     role: Role
     disabled: bool
+    must_change_password: bool = False
+    created_at: Moment | None = None
 
 
 class UserPatch(BaseModel):
-    """What an admin changes about a user: disabling refuses every token of theirs at once."""
+    """What an admin changes about a user: disabling refuses every token of theirs at once;
+    a forced password change ends their log-ins and refuses the next until they choose a
+    new password."""
 
     model_config = ConfigDict(extra="forbid")
-    disabled: bool
+    disabled: bool | None = None
+    must_change_password: bool | None = None
+
+    @model_validator(mode="after")
+    def _changes_something(self):
+        if self.disabled is None and self.must_change_password is None:
+            raise ValueError("give disabled, must_change_password or both")
+        return self
+
+
+def _differs(new_password: str, info: ValidationInfo) -> str:
+    if new_password == info.data.get("current_password"):
+        raise ValueError("must differ from the current password")
+    return new_password
 
 
 class PasswordChange(BaseModel):
     model_config = ConfigDict(extra="forbid")
     current_password: Annotated[str, Field(max_length=256)]
-    new_password: Annotated[Password, AfterValidator(_usable)]
+    new_password: Annotated[Password, AfterValidator(_usable), AfterValidator(_differs)]
+
+
+class PasswordChangeAtLogin(PasswordChange):
+    """A new password chosen with the current one instead of a token: the way in for a user
+    whose password an admin requires changed (their log-in is refused until then)."""
+
+    username: Annotated[str, Field(max_length=64)]
+
+
+AuditAction = Literal["read", "create", "update", "delete"]
+
+
+class AuditOut(BaseModel):
+    """One audit row: who (the account, and the username as typed at a refused log-in), did
+    what to which object, when, and whether it was refused."""
+
+    id: int
+    at: Moment
+    user_id: int | None
+    username: str | None  # the account's
+    typed_username: str | None  # as typed at a log-in or password change that was refused
+    action: AuditAction
+    resource: str
+    resource_id: str | None
+    patient_id: int | None
+    outcome: Outcome
+    address: str | None
 
 
 class TokenOut(BaseModel):

@@ -9,17 +9,29 @@ from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
 from fastapi.exceptions import RequestValidationError
 from fastapi.routing import APIRoute
 from fastapi.security import OAuth2PasswordRequestForm
-from sqlalchemy import delete, select, update
+from sqlalchemy import delete, func, select, update
 
 from ...config import settings
 from ...db.accounts import UsernameTaken, create_user, hash_password, verify_login, verify_password
 from ...db.models import Outcome, Token, TokenKind, User, now
-from ..deps import Caller, CurrentUser, SessionDep, admin, audit, audit_refusal, client_address, in_range
+from ..deps import (
+    Caller,
+    CurrentUser,
+    PageDep,
+    SessionDep,
+    admin,
+    audit,
+    audit_refusal,
+    client_address,
+    in_range,
+)
 from ..schemas import (
     ApiKeyCreated,
     ApiKeyIn,
     ApiKeyOut,
+    Page,
     PasswordChange,
+    PasswordChangeAtLogin,
     TokenOut,
     UserIn,
     UserOut,
@@ -51,19 +63,46 @@ class NoEcho(APIRoute):
 router = APIRouter(prefix="/api/v1", tags=["auth"], route_class=NoEcho)
 
 
-def user_out(user: User | Caller) -> UserOut:
-    return UserOut(id=user.id, username=user.username, role=user.role, disabled=user.disabled)
+def user_out(user: User) -> UserOut:
+    return UserOut(id=user.id, username=user.username, role=user.role, disabled=user.disabled,
+                   must_change_password=user.must_change_password, created_at=user.created_at)
 
 
 def too_many(err: TooManyAttempts) -> HTTPException:
     return HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, str(err), headers={"Retry-After": str(err.wait_s)})
 
 
-@router.post("/auth/token", response_model=TokenOut, responses=errors(401, 429))
+MUST_CHANGE = ("your password must be changed before you log in: POST /api/v1/auth/password-change with your "
+               "username, current password and a new one")
+
+
+def _log_in(session, user: User) -> TokenOut:
+    """A new log-in's token for ``user`` (its row and audit entry in ``session``)."""
+    token, digest = new_token("s")
+    row = Token(user_id=user.id, token_hash=digest, kind=TokenKind.SESSION,
+                expires_at=now() + timedelta(hours=settings().token_hours))
+    session.add(row)
+    session.flush()
+    audit(session, user, "create", "session", row.id)
+    return TokenOut(access_token=token)
+
+
+def _end_log_ins(session, user_id: int, keep_token_id: int | None = None) -> None:
+    """Ends the user's log-ins (but ``keep_token_id``'s) and every viewer link they made;
+    API keys stay."""
+    ended = delete(Token).where(Token.user_id == user_id, Token.kind == TokenKind.SESSION)
+    session.execute(ended if keep_token_id is None else ended.where(Token.id != keep_token_id))
+    session.execute(update(Token).where(Token.user_id == user_id, Token.kind == TokenKind.VIEWER)
+                    .values(parent_id=None))
+
+
+@router.post("/auth/token", response_model=TokenOut, responses=errors(401, 403, 429))
 def login(form: Annotated[OAuth2PasswordRequestForm, Depends()], request: Request, session: SessionDep):
     """A bearer token for ACLDSS_TOKEN_HOURS.  Failures are throttled per username (growing
     delays) and per client address (api/throttle.py: 429 with Retry-After); each failure and
-    each throttled try is audited."""
+    each throttled try is audited.  A user whose password an admin requires changed is
+    refused (403) with the right password too, until they change it
+    (``/auth/password-change``)."""
     address = client_address(request)
     try:
         attempt = begin_attempt(form.username, address)
@@ -78,13 +117,37 @@ def login(form: Annotated[OAuth2PasswordRequestForm, Depends()], request: Reques
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, "wrong username or password",
                             headers={"WWW-Authenticate": "Bearer"})
     succeeded(attempt, form.username, address)
-    token, digest = new_token("s")
-    row = Token(user_id=user.id, token_hash=digest, kind=TokenKind.SESSION,
-                expires_at=now() + timedelta(hours=settings().token_hours))
-    session.add(row)
-    session.flush()
-    audit(session, user, "create", "session", row.id)
-    return TokenOut(access_token=token)
+    if user.must_change_password:
+        audit_refusal(session, user.id, "create", "session", username=form.username)
+        raise HTTPException(status.HTTP_403_FORBIDDEN, MUST_CHANGE)
+    return _log_in(session, user)
+
+
+@router.post("/auth/password-change", response_model=TokenOut, responses=errors(401, 429))
+def change_password_at_login(body: PasswordChangeAtLogin, request: Request, session: SessionDep):
+    """A new password chosen with the username and current password instead of a token,
+    and a log-in with it: the way in for a user whose password an admin requires changed
+    (any user may use it).  Throttled and audited as a log-in is; the user's other log-ins
+    and their viewer links end."""
+    address = client_address(request)
+    try:
+        attempt = begin_attempt(body.username, address)
+    except TooManyAttempts as err:
+        named = session.scalar(select(User.id).where(User.username == body.username))
+        audit_refusal(session, named, "update", "password", named, outcome=Outcome.THROTTLED, username=body.username)
+        raise too_many(err) from None
+    user = session.scalar(select(User).where(User.username == body.username))
+    if not verify_login(user, body.current_password) or user.disabled:
+        failed(attempt)
+        audit_refusal(session, user.id if user else None, "update", "password", user.id if user else None,
+                      outcome=Outcome.FAILED, username=body.username)
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "wrong username or password")
+    succeeded(attempt, body.username, address)
+    user.password_hash = hash_password(body.new_password)
+    user.must_change_password = False
+    _end_log_ins(session, user.id)
+    audit(session, user, "update", "password", user.id)
+    return _log_in(session, user)
 
 
 @router.post("/auth/logout", status_code=204)
@@ -134,7 +197,7 @@ async def delete_api_key(key_id: int, user: CurrentUser, session: SessionDep):
 @router.get("/users/me", response_model=UserOut)
 async def me(user: CurrentUser, session: SessionDep):
     audit(session, user, "read", "user", user.id)
-    return user_out(user)
+    return user_out(session.get(User, user.id))
 
 
 @router.post("/users/me/password", status_code=204, responses=errors(403, 429))
@@ -156,12 +219,20 @@ def change_password(body: PasswordChange, caller: CurrentUser, request: Request,
         raise HTTPException(status.HTTP_403_FORBIDDEN, "the current password is wrong")
     succeeded(attempt, caller.username, address)
     user.password_hash = hash_password(body.new_password)
-    session.execute(delete(Token).where(Token.user_id == user.id, Token.kind == TokenKind.SESSION,
-                                        Token.id != caller.token_id))
-    session.execute(update(Token).where(Token.user_id == user.id, Token.kind == TokenKind.VIEWER)
-                    .values(parent_id=None))
+    user.must_change_password = False
+    _end_log_ins(session, user.id, keep_token_id=caller.token_id)
     audit(session, user, "update", "password", user.id)
     return Response(status_code=204)
+
+
+@router.get("/users", response_model=Page[UserOut], responses=errors(403))
+def list_users(acting: Annotated[Caller, Depends(admin)], session: SessionDep, page: PageDep):
+    """Every account, by username (admins only)."""
+    offset, limit = page
+    total = session.scalar(select(func.count()).select_from(User))
+    users = session.scalars(select(User).order_by(User.username).offset(offset).limit(limit))
+    audit(session, acting, "read", "users")
+    return Page(items=[user_out(u) for u in users], total=total, offset=offset, limit=limit)
 
 
 @router.post("/users", response_model=UserOut, status_code=201, responses=errors(403, 409))
@@ -170,18 +241,28 @@ def post_user(body: UserIn, acting: Annotated[Caller, Depends(admin)], session: 
         user = create_user(session, body.username, body.password, body.role)
     except UsernameTaken as err:
         raise HTTPException(status.HTTP_409_CONFLICT, str(err)) from None
+    user.must_change_password = body.must_change_password
     audit(session, acting, "create", "user", user.id)
     return user_out(user)
 
 
 @router.patch("/users/{user_id}", response_model=UserOut, responses=errors(403, 404, 409))
 async def patch_user(user_id: int, body: UserPatch, acting: Annotated[Caller, Depends(admin)], session: SessionDep):
-    """Disables (or enables again) a user: a disabled user's every token is refused at once."""
+    """Disables (or enables again) a user: a disabled user's every token is refused at once.
+    Requires a new password of them (or no longer): their log-ins and viewer links end, and
+    the next log-in is refused until they choose one (``/auth/password-change``)."""
     user = session.get(User, user_id) if in_range(user_id) else None
     if user is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no user {user_id}")
     if user.id == acting.id and body.disabled:
         raise HTTPException(status.HTTP_409_CONFLICT, "an admin may not disable their own account")
-    user.disabled = body.disabled
+    if user.id == acting.id and body.must_change_password:
+        raise HTTPException(status.HTTP_409_CONFLICT, "change your own password with POST /api/v1/users/me/password")
+    if body.disabled is not None:
+        user.disabled = body.disabled
+    if body.must_change_password is not None:
+        user.must_change_password = body.must_change_password
+        if body.must_change_password:
+            _end_log_ins(session, user.id)
     audit(session, acting, "update", "user", user.id)
     return user_out(user)
