@@ -6,6 +6,7 @@ import { call } from "./api.js";
 import { field, h, num } from "./dom.js";
 import { EXAM_KINDS } from "./constants.js";
 import { jobPanel } from "./jobs.js";
+import { draw } from "./plots.js";
 
 export function calibrationSection(id) {
   const section = h("section", { id: "calibration" }, h("h2", {}, "Calibration"),
@@ -48,12 +49,12 @@ export function calibrationSection(id) {
     const total = c.identifiable.length + c.unidentifiable.length;
     result.replaceChildren(h("p", { id: "calibration-rms" }, `Fit RMS ${c.rms_mm.toFixed(2)} mm over the translation tests${rotation}; ${c.starts} starts, ${c.near_optimal} near-optimal; ${c.identifiable.length} of ${total} parameters identifiable.`),
       plot, tests, table, h("p", { class: "help" }, "± one posterior standard deviation. * not identifiable from these tests: read nothing into these values; add the tests that load them (the healthy knee's, varus-valgus)."));
-    Plotly.newPlot(plot, [
+    draw(plot, [
       { x: c.points.map((p) => p.measured_mm), y: c.points.map((p) => p.force_n), mode: "markers", name: "measured" },
       { x: c.points.map((p) => p.fitted_mm), y: c.points.map((p) => p.force_n), mode: "lines+markers", name: "fitted" }],
-      { margin: { t: 20, r: 10 }, xaxis: { title: "anterior translation (mm)" }, yaxis: { title: "force (N)" } }, { responsive: true });
+      { x: "anterior tibial translation (mm)", y: "anterior force (N)", title: "Lachman: measured and fitted" });
   }
-  section.append(h("div", { class: "row" }, field("calibration-starts", "Optimiser starts", starts, { help: "More starts: a surer optimum, a longer wait." }),
+  section.append(h("div", { class: "row screen-only" }, field("calibration-starts", "Optimiser starts", starts, { help: "More starts: a surer optimum, a longer wait." }),
     h("div", {}, button)), error, panel, result);
   (async () => {
     const list = (await call("GET", `/api/v1/patients/${id}/calibrations`)).data?.items || [];

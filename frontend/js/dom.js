@@ -24,11 +24,11 @@ export const num = (attrs = {}) => h("input", { type: "number", step: "any", ...
 export const select = (options, value) => h("select", {}, options.map(([v, t]) => h("option", { value: v, selected: v === value }, t)));
 
 export function showErrors(container, detail, prefix) {
-  // 422 details: [{loc: ["body", "field", ...], msg}] -> the message under the field's input
+  // 422 details: [{loc: ["body" or "query", "field", ...], msg}] -> the message under the field's input
   container.querySelectorAll(".error").forEach((e) => { e.textContent = ""; });
   const general = [];
   for (const d of Array.isArray(detail) ? detail : [{ loc: [], msg: String(detail) }]) {
-    const loc = (d.loc || []).filter((p) => p !== "body");
+    const loc = (d.loc || []).filter((p) => p !== "body" && p !== "query");
     const target = loc.length ? container.querySelector(`#${prefix}-${loc[0]}-error`) : null;
     const text = `${loc.slice(1).join(" ")} ${d.msg}`.trim();
     if (target) target.textContent = text; else general.push(`${loc.join(".")}: ${d.msg}`);

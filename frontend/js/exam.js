@@ -5,12 +5,13 @@
 import { call } from "./api.js";
 import { EXAM_KINDS } from "./constants.js";
 import { field, h, num, select, showErrors } from "./dom.js";
+import { draw as drawPlot } from "./plots.js";
 
 const DEVICE_LABELS = { unspecified: "not recorded", instrumented: "instrumented device", navigation: "navigation" };
 
 export function examSection(id) {
   const rows = h("tbody", { id: "exam-rows" });
-  const plot = h("div", { class: "plot", id: "exam-entry-plot" });
+  const plot = h("div", { class: "plot screen-only", id: "exam-entry-plot" });
   const section = h("section", { id: "exam" }, h("h2", {}, "Examination"),
     h("p", { class: "help" }, "Every test of either knee helps the calibration tell the ligaments apart: the injured knee's Lachman or anterior drawer is required; the healthy knee's tests fit its ACL; varus-valgus fits the collaterals."));
   const kindSelect = select(Object.entries(EXAM_KINDS).map(([k, t]) => [k, t.label]), "lachman");
@@ -36,8 +37,8 @@ export function examSection(id) {
   function draw() {
     const t = kind();
     const p = points();
-    Plotly.react(plot, [{ x: p.map((q) => q[t.reading]), y: p.map((q) => q[t.load]), mode: "lines+markers", name: "entered" }],
-      { margin: { t: 20, r: 10 }, xaxis: { title: t.readingLabel }, yaxis: { title: t.loadLabel } }, { responsive: true });
+    drawPlot(plot, [{ x: p.map((q) => q[t.reading]), y: p.map((q) => q[t.load]), mode: "lines+markers", name: "entered" }],
+      { x: t.readingLabel, y: t.loadLabel });
   }
   function chooseKind() {
     // a new kind: its devices, its usual flexion, its columns and its load levels to fill in

@@ -1,13 +1,17 @@
 // The tibial footprint map of a finished plan: the plateau seen from above (anterior up),
-// the native ACL attachments, the plan's grid of tunnel sites and a tunnel the surgeon drags.
+// the native ACL attachments, the plan's grid of tunnel sites and a tunnel the surgeon places
+// by dragging it, by the arrow keys on the focused map, or by typing its two coordinates.
 // Each position is simulated on the plan's knees over a websocket on which the newest
 // position wins; its numbers show under the map, its curves in the plan's plots, and it can
 // be added to the ranking.  "Find the best position" runs optimise as a job and draws its
 // optimum and the region within 5 % of it.
 
 import { call, token } from "./api.js";
-import { h } from "./dom.js";
+import { field, h, num } from "./dom.js";
 import { jobPanel } from "./jobs.js";
+
+const KEY_STEP_MM = 0.5, BIG_STEP_MM = 2; // an arrow key's move; with Shift
+const ARROWS = { ArrowUp: [1, 0], ArrowDown: [-1, 0], ArrowRight: [0, 1], ArrowLeft: [0, -1] }; // [anterior, lateral]
 
 const SVG = "http://www.w3.org/2000/svg";
 const s = (tag, attrs = {}, ...children) => {
@@ -32,15 +36,38 @@ function positionOf(c, tibial) {
 }
 
 export function footprintSection(id, jobId, plan, { start, show, add }) {
-  const numbers = h("p", { id: "whatif-numbers", "aria-live": "polite" }, "Drag the tunnel to try another position.");
+  const numbers = h("p", { id: "whatif-numbers", "aria-live": "polite" }, "Drag the tunnel, move it with the arrow keys, or type its position to try another.");
   const addButton = h("button", { type: "button", class: "secondary", id: "whatif-add", disabled: true }, "Add to the ranking");
-  const svg = s("svg", { id: "footprint-map", role: "img", "aria-label": "tibial plateau seen from above; drag the tunnel" });
+  const svg = s("svg", { id: "footprint-map", tabindex: 0, role: "application", "aria-roledescription": "tunnel position map",
+    "aria-label": "Tibial plateau seen from above, anterior up. Arrow keys move the tibial tunnel half a millimetre, with Shift 2 mm; up is anterior, right is lateral.",
+    "aria-describedby": "whatif-numbers" });
+  const anterior = num({ step: "0.1" }), lateral = num({ step: "0.1" });
+  const typed = h("form", { id: "whatif-typed", class: "row", novalidate: true },
+    field("whatif-anterior", "Anterior of the native footprint", anterior, { unit: "mm", help: "negative: posterior" }),
+    field("whatif-lateral", "Lateral of the native footprint", lateral, { unit: "mm", help: "negative: medial" }),
+    h("div", {}, h("button", { type: "submit", class: "secondary", id: "whatif-try" }, "Try this position")));
+  typed.addEventListener("submit", (e) => {
+    e.preventDefault();
+    const wanted = [Number(anterior.value), Number(lateral.value)];
+    const bad = [[anterior, "whatif-anterior"], [lateral, "whatif-lateral"]].filter(([input]) => input.value === "" || !Number.isFinite(Number(input.value)));
+    typed.querySelectorAll(".error").forEach((x) => { x.textContent = ""; });
+    for (const [, fieldId] of bad) typed.querySelector(`#${fieldId}-error`).textContent = "a number of millimetres";
+    if (!bad.length) moveTo(wanted);
+  });
+  svg.addEventListener("keydown", (e) => {
+    const arrow = ARROWS[e.key];
+    if (!arrow) return;
+    e.preventDefault(); // the page does not scroll while the tunnel moves
+    const step = e.shiftKey ? BIG_STEP_MM : KEY_STEP_MM;
+    moveTo([here[0] + arrow[0] * step, here[1] + arrow[1] * step]);
+  });
   const optimiseButton = h("button", { type: "button", class: "secondary", id: "optimise" }, "Find the best position");
   const optimum = h("p", { id: "optimum-summary", "aria-live": "polite" });
   const { panel, follow } = jobPanel("optimise");
   const section = h("section", { id: "footprint" }, h("h3", {}, "Tibial tunnel: what if it were here?"),
-    h("p", { class: "help" }, "The plateau from above, anterior up; mm from the native anteromedial bundle's attachment. Grey dots: the plan's tunnel sites."),
-    svg, numbers, h("div", { class: "row" }, h("div", {}, addButton), h("div", {}, optimiseButton)), panel, optimum);
+    h("p", { class: "help" }, "The plateau from above, anterior up, lateral to the right; mm from the native anteromedial bundle's attachment. Grey dots: the plan's tunnel sites. Click the map, then use the arrow keys (Shift: larger steps)."),
+    svg, h("div", { class: "screen-only" }, typed), numbers,
+    h("div", { class: "row screen-only" }, h("div", {}, addButton), h("div", {}, optimiseButton)), panel, optimum);
   const region = s("polygon", { class: "optimum-region", points: "" });
   const best = s("circle", { class: "optimum-site", r: 1.2, visibility: "hidden" });
   optimiseButton.addEventListener("click", async () => {
@@ -54,12 +81,21 @@ export function footprintSection(id, jobId, plan, { start, show, add }) {
       best.setAttribute("cx", o.best.tibial_offset_mm[1]);
       best.setAttribute("cy", -o.best.tibial_offset_mm[0]);
       best.setAttribute("visibility", "visible");
+      const gridBest = plan.candidates.find((x) => x.id === o.grid_best_id);
       optimum.textContent = `Best position [${o.best.tibial_offset_mm.map((v) => v.toFixed(1)).join(", ")}] mm (${tunnelPct(o.best)}): ` +
-        `strain error ${o.best.ranking_error.toFixed(2)} against the grid's best ${o.grid_best_error.toFixed(2)} (${o.grid_best_id}); ` +
+        `strain error ${o.best.ranking_error.toFixed(2)} against the grid's best ${o.grid_best_error.toFixed(2)} (${gridBest?.name || o.grid_best_id}); ` +
         `the shaded region is within 5 % of it; ${o.evaluations} positions in ${o.elapsed_s.toFixed(1)} s.`;
     });
   });
   let base = start, seq = 0, latest = null, socket = null, pending = null;
+  let here = [...start.tibial_offset_mm]; // the tunnel's offset as drawn
+  function place(tibial) {
+    here = tibial;
+    tunnel.setAttribute("cx", tibial[1]);
+    tunnel.setAttribute("cy", -tibial[0]);
+    anterior.value = Math.round(tibial[0] * 100) / 100;
+    lateral.value = Math.round(tibial[1] * 100) / 100;
+  }
   const tunnel = s("circle", { id: "whatif-tunnel", r: 1.6 });
 
   function connect() {
@@ -94,8 +130,7 @@ export function footprintSection(id, jobId, plan, { start, show, add }) {
   }
   function moveTo(wanted) {
     const tibial = allowed(wanted);
-    tunnel.setAttribute("cx", tibial[1]);
-    tunnel.setAttribute("cy", -tibial[0]);
+    place(tibial);
     seq += 1;
     pending = { seq, position: positionOf(base, tibial) };
     if (socket && socket.readyState === WebSocket.OPEN) socket.send(JSON.stringify(pending));
@@ -130,13 +165,12 @@ export function footprintSection(id, jobId, plan, { start, show, add }) {
       svg.append(s("circle", { class: "native-site", cx: at[1], cy: -at[0], r: 1.0 }),
         s("text", { class: "map-label", x: at[1] + 1.5, y: -at[0] - 1.5 }, `native ${name}`));
     }
-    svg.append(s("text", { class: "map-label", x: x0 + 1, y: y0 + 4 }, "anterior ↑"), region, best, tunnel);
-    tunnel.setAttribute("cx", base.tibial_offset_mm[1]);
-    tunnel.setAttribute("cy", -base.tibial_offset_mm[0]);
+    svg.append(s("text", { class: "map-label", x: x0 + 1, y: y0 + 4 }, "anterior ↑  lateral →"), region, best, tunnel);
+    place(base.tibial_offset_mm);
     connect();
   })();
   return {
     section,
-    follow(c) { base = c; tunnel.setAttribute("cx", c.tibial_offset_mm[1]); tunnel.setAttribute("cy", -c.tibial_offset_mm[0]); },
+    follow(c) { base = c; place(c.tibial_offset_mm); },
   };
 }

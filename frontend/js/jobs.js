@@ -8,7 +8,7 @@ export function jobPanel(prefix) {
   const bar = h("div", {});
   const text = h("div", { id: `${prefix}-status`, "aria-live": "polite" });
   const cancel = h("button", { type: "button", class: "secondary", id: `${prefix}-cancel`, hidden: true }, "Cancel");
-  const panel = h("div", { id: `${prefix}-progress` }, h("div", { class: "progress", role: "progressbar", "aria-label": `${prefix} progress` }, bar), text, cancel);
+  const panel = h("div", { id: `${prefix}-progress`, class: "screen-only" }, h("div", { class: "progress", role: "progressbar", "aria-label": `${prefix} progress` }, bar), text, cancel);
   async function follow(statusUrl, done) {
     cancel.hidden = false;
     cancel.onclick = () => call("POST", `${statusUrl}/cancel`);

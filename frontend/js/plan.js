@@ -1,5 +1,5 @@
-// The plan section of the patient page: the options for the candidate grafts, a planning job
-// started and followed, and its result (the latest plan on opening).
+// The plan step of the patient page: its result (the latest plan on opening) and, folded away
+// once there is one, the options for the candidate grafts and a planning job started and followed.
 
 import { call } from "./api.js";
 import { field, h, select } from "./dom.js";
@@ -29,18 +29,22 @@ export function planSection(id) {
     if (r.status !== 202) { error.textContent = (r.data?.detail || []).map?.((d) => `${(d.loc || []).slice(1).join(".")}: ${d.msg}`).join("; ") || r.data?.detail || "Could not start."; return; }
     await follow(r.data.status_url, async (job) => showPlan(result, id, (await call("GET", job.result_url)).data, job.id));
   });
-  section.append(h("div", { class: "row" },
+  const options = h("details", { id: "plan-options", class: "screen-only", open: true }, h("summary", {}, "Plan options"), h("div", { class: "row" },
     h("fieldset", {}, h("legend", {}, "Graft bundles"), h("label", {}, single, " single (anteromedial)"), h("label", {}, double, " double"),
       h("label", {}, augmentation, " anteromedial augmentation (native posterolateral bundle kept)")),
     field("plan-tensions", "Pretensions at 30°", tensions, { unit: "N", help: "Comma-separated; the default is the dissertation's 20, 40, 60, 90 N." }),
     field("plan-graft", "Graft", graft),
     field("plan-uncertainty", "Knees drawn from the calibration's uncertainty", samples,
       { help: "0: plan the calibrated knee only; 2-64: also each candidate's chance of being best (each sample costs one plan)." })), h("p", { class: "help" }, "Tibial tunnel: the native footprint and an octagon of 10 mm apothem around it."),
-    button, error, panel, result);
+    button, error, panel);
+  section.append(result, options);
   (async () => {
     const list = (await call("GET", `/api/v1/patients/${id}/plans`)).data?.items || [];
     const last = list.find((j) => j.status === "succeeded");
-    if (last) showPlan(result, id, (await call("GET", last.result_url)).data, last.job_id);
+    if (last) {
+      options.open = false; // the result leads; planning again is a click away
+      showPlan(result, id, (await call("GET", last.result_url)).data, last.job_id);
+    }
   })();
   return section;
 }

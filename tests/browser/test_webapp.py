@@ -91,6 +91,7 @@ def test_from_log_in_to_plan_result(service, page):
 
     # four starts: with two, this patient's fit ends on the aMCL's, iMCL's and horns' search bounds
     # (0.52 mm RMS) and is refused; four fit it to 0.10 mm
+    page.click("#step-calibration")  # the page's steps: examination, calibration, plan, report
     page.fill("#calibration-starts", "4")
     page.click("#calibrate")
     page.wait_for_selector("#calibration-rms", timeout=180_000)
@@ -104,15 +105,18 @@ def test_from_log_in_to_plan_result(service, page):
     assert page.text_content("#test-fit-table tbody tr .rms") == f"{result['tests'][0]['rms']:.2f} mm"
     shot(page, "calibration")
 
+    page.click("#step-plan")
     page.fill("#plan-tensions", "40")
     page.click("#start-plan")
     page.wait_for_selector("#ranking-table tbody tr", timeout=240_000)
     plans = api(page, f"/api/v1/patients/{pid}/plans")["items"]
     plan = api(page, plans[0]["result_url"])
+    assert len(page.query_selector_all("#ranking-table tbody tr")) == 10  # the top ten, the rest on request
+    page.click("#ranking-toggle")
     assert len(page.query_selector_all("#ranking-table tbody tr")) == len(plan["candidates"]) == 18
     best = plan["candidates"][0]
     strain = plot_data(page, "strain-plot")
-    assert strain[1]["y"] == pytest.approx(best["curves"]["strain"]["graft_AM"])
+    assert strain[1]["y"] == pytest.approx([100 * s for s in best["curves"]["strain"]["graft_AM"]])  # in per cent
     lachman = plot_data(page, "lachman-plot")
     assert lachman[2]["x"] == pytest.approx(best["curves"]["lachman"]["anterior_translation_mm"])
     assert lachman[0]["x"] == pytest.approx(plan["reference"]["curves"]["lachman"]["anterior_translation_mm"])
@@ -145,10 +149,12 @@ def test_from_log_in_to_plan_result(service, page):
     assert chosen == page.get_attribute("#ranking-table tbody tr:nth-child(2)", "data-id")
     assert page.text_content("#candidate-why").startswith("Ranked")
 
+    page.click("#step-report")
     with page.expect_download() as download:
         page.click("#download-report")
     report = download.value
     assert Path(report.path()).read_bytes()[:4] == b"%PDF" and report.suggested_filename.endswith(".pdf")
+    page.click("#step-plan")
 
     connected = []  # viser's client logs its connection in the frame's console
     page.on("console", lambda m: m.text.startswith("Connected!") and connected.append(m.text))
@@ -211,12 +217,16 @@ def test_dragging_the_tibial_tunnel_answers_with_its_candidate(service, page):
     assert f"strain error {rest['ranking_error']:.2f}," in text
     assert f"134 N {rest['lachman']['difference_from_intact_mm']:.1f} mm vs intact" in text
     strain = plot_data(page, "strain-plot")
-    assert strain[1]["y"] == pytest.approx(rest["curves"]["strain"]["graft_AM"])  # the dragged candidate's curve
+    assert strain[1]["y"] == pytest.approx([100 * s for s in rest["curves"]["strain"]["graft_AM"]])  # the dragged one's
     shot(page, "what-if-drag")
+    page.click("#ranking-toggle")  # every candidate, wherever the what-if ranks
     page.click("#whatif-add")
     page.wait_for_selector("#ranking-table tbody tr[data-id$='(what-if)']")
     assert len(page.query_selector_all("#ranking-table tbody tr")) == len(plan["candidates"]) + 1
     page.reload()  # the server keeps it with the plan
+    page.wait_for_selector("#ranking-toggle", timeout=60_000)
+    until(page, "document.querySelector('#ranking-toggle').textContent.includes(' 19 ')", timeout_s=60)
+    page.click("#ranking-toggle")
     page.wait_for_selector("#ranking-table tbody tr[data-id$='(what-if)']", timeout=60_000)
     added = api(page, f"/api/v1/patients/{pid}/plans/{plan_job['job_id']}/candidates")
     assert [a["candidate"]["ranking_error"] for a in added] == [pytest.approx(rest["ranking_error"])]
@@ -253,8 +263,9 @@ def test_a_plan_under_uncertainty_shows_each_candidates_chance(service, page):
     carries its chance of being best as a bar as wide as that chance and its rank range,
     and the sentence on how sure the ranking is stands above it."""
     patients = api(page, "/api/v1/patients?code=WEB-001")["items"]
-    page.goto(f"{service.url}/#/patients/{patients[0]['id']}")
-    page.wait_for_selector("#plan-uncertainty")
+    page.goto(f"{service.url}/#/patients/{patients[0]['id']}/plan")
+    page.wait_for_selector("#ranking-table tbody tr", timeout=60_000)
+    page.click("#plan-options summary")  # folded away under the plan it made
     page.fill("#plan-tensions", "40")
     page.fill("#plan-uncertainty", "2")
     page.click("#start-plan")
@@ -263,6 +274,7 @@ def test_a_plan_under_uncertainty_shows_each_candidates_chance(service, page):
     plan = api(page, plans[0]["result_url"])
     assert plan["uncertainty"]["samples"] == 2
     assert page.text_content("#uncertainty-summary") == plan["uncertainty"]["summary"]
+    page.click("#ranking-toggle")
     shown = page.evaluate("""() => [...document.querySelectorAll('#ranking-table tbody tr')].map((r) => ({
         id: r.dataset.id, width: r.querySelector('.p-best .bar > span').style.width,
         range: r.querySelector('.rank-range').textContent.trim()}))""")
@@ -295,7 +307,7 @@ def test_every_kind_of_test_is_entered_in_its_own_terms(service, page):
 
     patients = api(page, "/api/v1/patients?code=WEB-001")["items"]
     pid = patients[0]["id"]
-    page.goto(f"{service.url}/#/patients/{pid}")
+    page.goto(f"{service.url}/#/patients/{pid}/exam")
     page.wait_for_selector("#exam-form")
     page.select_option("#exam-kind", "valgus_stress")
     assert page.input_value("#exam-flexion_deg") == "30"
