@@ -39,22 +39,31 @@ def test_each_protocol_family_has_intact_and_acl_deficient_rows(corpus):
     assert missing <= KNOWN_GAPS
 
 
-GOOD = "anterior_drawer,intact,30,anterior_force,134,N,anterior_translation,5.0,1.0,10,mm,abstract,false,\n"
+GOOD = "anterior_drawer,intact,30,anterior_force,134,N,anterior_translation,5.0,1.0,10,mm,abstract,false,,cadaver\n"
 
 
 def test_malformed_row_is_refused_naming_its_line(tmp_path):
     (tmp_path / "bad.csv").write_text(
         "# citation: Nobody (2000). A test file.\n"
-        "protocol,state,flexion_deg,load,load_value,load_unit,measure,mean,sd,n,unit,source_location,recalled,notes\n"
+        "protocol,state,flexion_deg,load,load_value,load_unit,measure,mean,sd,n,unit,source_location,recalled,notes,subjects\n"
         + GOOD
-        + "anterior_drawer,intact,30,anterior_force,134,N,anterior_translation,5.0,1.0,10,deg,abstract,false,\n")
+        + "anterior_drawer,intact,30,anterior_force,134,N,anterior_translation,5.0,1.0,10,deg,abstract,false,,cadaver\n")
     with pytest.raises(ValueError, match=r"bad\.csv:4: anterior_translation must be in 'mm'"):
         load_corpus(tmp_path)
 
 
 def test_file_without_citation_is_refused(tmp_path):
     (tmp_path / "anon.csv").write_text(
-        "protocol,state,flexion_deg,load,load_value,load_unit,measure,mean,sd,n,unit,source_location,recalled,notes\n"
+        "protocol,state,flexion_deg,load,load_value,load_unit,measure,mean,sd,n,unit,source_location,recalled,notes,subjects\n"
         + GOOD)
     with pytest.raises(ValueError, match=r"anon\.csv:1: no '# citation:'"):
+        load_corpus(tmp_path)
+
+
+def test_a_row_without_its_subjects_is_refused(tmp_path):
+    (tmp_path / "who.csv").write_text(
+        "# citation: Nobody (2000). A test file.\n"
+        "protocol,state,flexion_deg,load,load_value,load_unit,measure,mean,sd,n,unit,source_location,recalled,notes,subjects\n"
+        + GOOD.replace(",cadaver", ",robots"))
+    with pytest.raises(ValueError, match=r"who\.csv:3: subjects must be one of cadaver, in_vivo"):
         load_corpus(tmp_path)

@@ -312,7 +312,7 @@ def with_bundle_parameters(model: KneeModel, names, stiffness_n, reference_strai
 def meniscus_modulus_mpa(model: KneeModel) -> float | None:
     """The Young's modulus of the knee's meniscal horns (one for all: a calibration fits it
     as one parameter), or None where the knee has none."""
-    moduli = {c.meniscus.youngs_modulus_mpa for c in model.spec.contact.compartments if c.meniscus is not None}
+    moduli = {m.youngs_modulus_mpa for m in _menisci(model.spec.contact)}
     if len(moduli) > 1:
         raise ValueError("the meniscal horns have different moduli: a fit sets them as one")
     return moduli.pop() if moduli else None
@@ -323,15 +323,24 @@ def with_meniscus_modulus(model: KneeModel, youngs_modulus_mpa: float) -> KneeMo
     fit's inner loop (the contact surface's horn faces rescaled, no remeshing; the spec is
     kept consistent)."""
     contact = model.spec.contact
-    compartments = [c if c.meniscus is None else
-                    c.model_copy(update={"meniscus": c.meniscus.model_copy(
-                        update={"youngs_modulus_mpa": float(youngs_modulus_mpa)})})
+    modulus = {"youngs_modulus_mpa": float(youngs_modulus_mpa)}
+    compartments = [c if c.meniscus is None else c.model_copy(update={"meniscus": c.meniscus.model_copy(update=modulus)})
                     for c in contact.compartments]
+    update = {"compartments": compartments}
+    if contact.surfaces is not None:
+        update["surfaces"] = contact.surfaces.model_copy(
+            update={"menisci": [m.model_copy(update=modulus) for m in contact.surfaces.menisci]})
     surface = model.contact
     horn = foundation_modulus(float(youngs_modulus_mpa) * 1e6, contact.poisson_ratio)
     surface = replace(surface, face_modulus=np.where(surface.meniscal, horn, surface.face_modulus))
-    spec = model.spec.model_copy(update={"contact": contact.model_copy(update={"compartments": compartments})})
+    spec = model.spec.model_copy(update={"contact": contact.model_copy(update=update)})
     return replace(model, spec=spec, contact=surface)
+
+
+def _menisci(contact) -> list:
+    """Every meniscus of a contact spec: an analytic compartment's horn or a measured rim's."""
+    rims = contact.surfaces.menisci if contact.surfaces is not None else []
+    return [c.meniscus for c in contact.compartments if c.meniscus is not None] + list(rims)
 
 
 def with_muscle_activation(model: KneeModel, activation: np.ndarray) -> KneeModel:

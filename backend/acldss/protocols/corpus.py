@@ -17,7 +17,10 @@ from pathlib import Path
 DEFAULT_DIRECTORY = Path(__file__).resolve().parents[3] / "models" / "knee" / "reference"
 
 COLUMNS = ("protocol", "state", "flexion_deg", "load", "load_value", "load_unit", "measure", "mean", "sd", "n", "unit",
-           "source_location", "recalled", "notes")
+           "source_location", "recalled", "notes", "subjects")
+# Whom a row measured: a cadaver knee has no muscle tone; a living one (an in-vivo rotation
+# test, an arthrometer on a patient) has the resting tone a model of the living knee carries.
+SUBJECTS = frozenset({"cadaver", "in_vivo"})
 PROTOCOLS = frozenset({"anterior_drawer", "posterior_drawer", "varus", "valgus", "internal_rotation",
                        "external_rotation", "pivot_shift", "lachman"})
 # Cumulative sectioning states are named by everything cut; the README says what each means.
@@ -65,6 +68,7 @@ class Row:
     source_location: str
     recalled: bool
     notes: str
+    subjects: str  # one of SUBJECTS
     citation: str
     file: str
     line: int
@@ -127,6 +131,8 @@ def _row(cells: dict[str, str], citation: str, file: str, line: int, where: str)
         raise bad(f"load_unit {load_unit!r} is not one of {', '.join(sorted(LOAD_UNITS))}")
     if not cells["source_location"]:
         raise bad("source_location is empty: every number names where it was read")
+    if cells["subjects"] not in SUBJECTS:
+        raise bad(f"subjects must be one of {', '.join(sorted(SUBJECTS))}, not {cells['subjects']!r}")
     if cells["recalled"] not in ("true", "false"):
         raise bad(f"recalled must be 'true' or 'false', not {cells['recalled']!r}")
     flexion = _number(cells["flexion_deg"], "flexion_deg", bad, required=False)
@@ -141,7 +147,8 @@ def _row(cells: dict[str, str], citation: str, file: str, line: int, where: str)
     return Row(protocol=protocol, state=state, flexion_deg=flexion, load=cells["load"], load_value=load_value,
                load_unit=load_unit, measure=measure, mean=_number(cells["mean"], "mean", bad, required=True), sd=sd,
                n=int(n) if n else None, unit=unit, source_location=cells["source_location"],
-               recalled=cells["recalled"] == "true", notes=cells["notes"], citation=citation, file=file, line=line)
+               recalled=cells["recalled"] == "true", notes=cells["notes"], subjects=cells["subjects"], citation=citation,
+               file=file, line=line)
 
 
 def _number(text: str, name: str, bad, *, required: bool) -> float | None:
