@@ -1,6 +1,7 @@
-"""Hardening over HTTP against a started server, on SQLite and PostgreSQL: limits on every
-input, time-zoned timestamps and documented status codes, the account lifecycle, log-in
-protection and the security headers."""
+"""Hardening of the API (in this process), on SQLite and PostgreSQL: limits on every input,
+time-zoned timestamps and documented status codes, the account lifecycle, log-in protection
+and the security headers.  That a revocation holds in every API process at once is
+tests/service/test_api.py's."""
 
 import json
 import re
@@ -10,16 +11,18 @@ from datetime import UTC, datetime, timedelta
 import httpx
 import pytest
 from acldss.db.models import Token
+from in_process import in_process
 from paths import FRONTEND
 from service import INJURED, PATIENT, wait_for
-from sqlalchemy import create_engine, update
+from sqlalchemy import update
 
 
 @pytest.fixture(scope="module", params=["sqlite", "postgresql"])
-def service(request, start_service):
-    return start_service(request.param, request.param, ACLDSS_MAX_BODY_BYTES="100000", ACLDSS_API_KEY_DAYS="30",
-                         ACLDSS_LOGIN_USER_FAILURES="5", ACLDSS_LOGIN_ADDRESS_ATTEMPTS="60",
-                         PGTZ="Europe/Berlin")  # PostgreSQL answers in Berlin, the API in UTC
+def service(request, tmp_path_factory):
+    yield from in_process(tmp_path_factory.mktemp(request.param), request.param, ACLDSS_MAX_BODY_BYTES="100000",
+                          ACLDSS_API_KEY_DAYS="30", ACLDSS_LOGIN_USER_FAILURES="5",
+                          ACLDSS_LOGIN_ADDRESS_ATTEMPTS="60",
+                          PGTZ="Europe/Berlin")  # PostgreSQL answers in Berlin, the API in UTC
 
 
 def refused(response: httpx.Response, field: str) -> bool:
@@ -128,7 +131,7 @@ def test_every_timestamp_carries_its_time_zone(clinician, patient):
 
 
 def test_every_status_a_route_answers_is_documented(service):
-    spec = httpx.get(f"{service.url}/openapi.json").json()
+    spec = service.client().get("/openapi.json").json()
     for path, operations in spec["paths"].items():
         for method, operation in operations.items():
             codes = set(operation["responses"])
@@ -144,20 +147,19 @@ def test_every_status_a_route_answers_is_documented(service):
     assert "409" in paths["/api/v1/patients/{patient_id}/plans/{job_id}"]["get"]["responses"]
 
 
+def log_in(service, username: str, password: str = "wrong-password!") -> httpx.Response:
+    return service.client().post("/api/v1/auth/token", data={"username": username, "password": password})
+
+
 def bearer(service, token: str) -> httpx.Client:
-    return httpx.Client(base_url=service.url, timeout=60, headers={"Authorization": f"Bearer {token}"})
-
-
-def database(service):
-    return create_engine(service.env.get("ACLDSS_DATABASE_URL") or
-                         f"sqlite:///{service.env['ACLDSS_DATA_DIR']}/acldss.db")
+    return service.client({"Authorization": f"Bearer {token}"})
 
 
 def test_logout_revokes_the_presented_token_at_once(service, clinician):
     session = service.login("dr-a")
     assert session.get("/api/v1/users/me").status_code == 200
     assert session.post("/api/v1/auth/logout").status_code == 204
-    assert all(session.get("/api/v1/users/me").status_code == 401 for _ in range(4))  # on every API process
+    assert session.get("/api/v1/users/me").status_code == 401
     assert clinician.get("/api/v1/users/me").status_code == 200  # other log-ins stay
 
 
@@ -175,7 +177,7 @@ def test_api_keys_are_listed_expire_and_are_deleted(service, clinician):
     assert "access_token" not in listed[key["id"]] and all(utc(listed[key["id"]][f]) for f in ("created_at", "expires_at"))
 
     expiring = clinician.post("/api/v1/auth/api-keys", json={"name": "old"}).json()
-    engine = database(service)
+    engine = service.database()
     with engine.begin() as connection:
         connection.execute(update(Token).where(Token.id == expiring["id"])
                            .values(expires_at=datetime.now(UTC) - timedelta(seconds=1)))
@@ -183,7 +185,7 @@ def test_api_keys_are_listed_expire_and_are_deleted(service, clinician):
     assert bearer(service, expiring["access_token"]).get("/api/v1/users/me").status_code == 401
 
     assert clinician.delete(f"/api/v1/auth/api-keys/{key['id']}").status_code == 204
-    assert all(script.get("/api/v1/users/me").status_code == 401 for _ in range(4))
+    assert script.get("/api/v1/users/me").status_code == 401
     assert clinician.delete(f"/api/v1/auth/api-keys/{key['id']}").status_code == 404
     assert clinician.delete(f"/api/v1/auth/api-keys/{2**64}").status_code == 404
     assert key["id"] not in {k["id"] for k in clinician.get("/api/v1/auth/api-keys").json()}
@@ -199,10 +201,8 @@ def test_an_admin_disables_a_user_and_every_token_of_theirs_stops(service, admin
     assert clinician.patch(f"/api/v1/users/{uid}", json={"disabled": True}).status_code == 403
     disabled = admin.patch(f"/api/v1/users/{uid}", json={"disabled": True})
     assert disabled.status_code == 200 and disabled.json()["disabled"] is True
-    for _ in range(4):  # on every API process, at once
-        assert session.get("/api/v1/patients").status_code == 401 and key.get("/api/v1/users/me").status_code == 401
-    assert httpx.post(f"{service.url}/api/v1/auth/token",
-                      data={"username": "dr-x", "password": "a-long-password"}).status_code == 401
+    assert session.get("/api/v1/patients").status_code == 401 and key.get("/api/v1/users/me").status_code == 401
+    assert log_in(service, "dr-x", "a-long-password").status_code == 401
     me = admin.get("/api/v1/users/me").json()
     assert admin.patch(f"/api/v1/users/{me['id']}", json={"disabled": True}).status_code == 409
     assert admin.patch(f"/api/v1/users/{2**63}", json={"disabled": True}).status_code == 404
@@ -223,8 +223,7 @@ def test_changing_the_password_ends_the_other_log_ins(service, admin):
     assert here.post(url, json={"current_password": "a-long-password", "new_password": "another-long-one"}
                      ).status_code == 204
     assert here.get("/api/v1/users/me").status_code == 200 and elsewhere.get("/api/v1/users/me").status_code == 401
-    assert httpx.post(f"{service.url}/api/v1/auth/token",
-                      data={"username": "dr-p", "password": "a-long-password"}).status_code == 401
+    assert log_in(service, "dr-p", "a-long-password").status_code == 401
     assert service.login("dr-p", "another-long-one").get("/api/v1/users/me").status_code == 200
 
 
@@ -234,10 +233,6 @@ def test_passwords_are_long_and_uncommon_in_the_api_and_the_cli(service, admin, 
     assert refused(admin.post("/api/v1/users", json={"username": "dr-weak", "password": password}), why)
     made = service.cli("user", "create", "--username", "weak-admin", "--role", "admin", stdin=password + "\n")
     assert made.returncode == 2 and why in made.stderr
-
-
-def log_in(service, username: str, password: str = "wrong-password!") -> httpx.Response:
-    return httpx.post(f"{service.url}/api/v1/auth/token", data={"username": username, "password": password})
 
 
 def test_an_unknown_username_costs_the_same_hash_as_a_known_one(service, admin):
@@ -267,7 +262,8 @@ def test_failed_log_ins_per_username_are_limited_with_retry_after(service, admin
 
 
 def test_security_headers_on_every_answer(service, clinician):
-    page = httpx.get(f"{service.url}/")
+    anonymous = service.client()
+    page = anonymous.get("/")
     policy = dict(part.strip().split(" ", 1) for part in page.headers["content-security-policy"].split(";"))
     assert policy["script-src"] == "'self'" and policy["frame-ancestors"] == "'self'"
     assert "unsafe-eval" not in page.headers["content-security-policy"]
@@ -275,9 +271,9 @@ def test_security_headers_on_every_answer(service, clinician):
     assert scripts and all("src=" in attributes for attributes in scripts)  # nothing inline to allow
     for path in FRONTEND.rglob("*.*"):
         assert not re.search(r"\son[a-z]+=|javascript:", path.read_text()), path  # no inline handlers
-    answers = [page, httpx.get(f"{service.url}/vendor/plotly.min.js"), clinician.get("/api/v1/users/me"),
-               clinician.get("/api/v1/patients/999999"), httpx.get(f"{service.url}/api/v1/patients"),
-               httpx.get(f"{service.viewer_url}/viewer/v_not-a-token/"),
+    answers = [page, anonymous.get("/vendor/plotly.min.js"), clinician.get("/api/v1/users/me"),
+               clinician.get("/api/v1/patients/999999"), anonymous.get("/api/v1/patients"),
+               service.client(url=service.viewer_url).get("/viewer/v_not-a-token/"),  # the viewer's listener
                clinician.post("/api/v1/patients", content=b"x" * 200_000)]
     assert [a.status_code for a in answers] == [200, 200, 200, 404, 401, 404, 413]
     for answer in answers:
@@ -292,7 +288,7 @@ def test_security_headers_on_every_answer(service, clinician):
     assert viewer["connect-src"] == f"'self' {service.viewer_url.replace('http', 'ws', 1)} data: blob:"
     assert "'wasm-unsafe-eval'" in viewer["script-src"]
     # no API pages that load a CDN's scripts into the app's origin; the OpenAPI document stays
-    assert [httpx.get(f"{service.url}{path}").status_code for path in ("/docs", "/redoc", "/openapi.json")] == [
+    assert [anonymous.get(path).status_code for path in ("/docs", "/redoc", "/openapi.json")] == [
         404, 404, 200]
 
 
