@@ -69,6 +69,36 @@ def test_whole_flow_from_patient_to_plan(service, clinician, patient):
     assert PATIENT["code"] in text and result["candidates"][0]["id"] in text
 
 
+def fresh(service, token: str, path: str = "/api/v1/users/me", times: int = 8) -> set[int]:
+    """The status codes of ``times`` requests with ``token``, each on a new connection, which
+    the API processes share: a per-process cache of credentials would answer differently."""
+    import httpx
+
+    return {httpx.get(f"{service.url}{path}", headers={"Authorization": f"Bearer {token}"}).status_code
+            for _ in range(times)}
+
+
+def test_a_revocation_holds_in_every_api_process_at_once(service, admin):
+    """A log-out, a deleted API key, a new password and a disabled user, each seen by every
+    API process (two here) at once: credentials are read from the database on every request."""
+    admin.post("/api/v1/users", json={"username": "dr-revoke", "password": "a-long-password", "role": "clinician"})
+    ended, other = service.login("dr-revoke"), service.login("dr-revoke")
+    key = ended.post("/api/v1/auth/api-keys", json={"name": "k"}).json()
+    tokens = {name: client.headers["Authorization"].split()[1] for name, client in (("ended", ended), ("other", other))}
+    assert all(fresh(service, token) == {200} for token in (*tokens.values(), key["access_token"]))  # each process knows them
+    assert ended.post("/api/v1/auth/logout").status_code == 204
+    assert fresh(service, tokens["ended"]) == {401} and fresh(service, tokens["other"]) == {200}
+    assert other.delete(f"/api/v1/auth/api-keys/{key['id']}").status_code == 204
+    assert fresh(service, key["access_token"]) == {401}
+    newer = service.login("dr-revoke")
+    assert other.post("/api/v1/users/me/password", json={"current_password": "a-long-password",
+                                                          "new_password": "another-long-password"}).status_code == 204
+    assert fresh(service, newer.headers["Authorization"].split()[1]) == {401} and fresh(service, tokens["other"]) == {200}
+    uid = other.get("/api/v1/users/me").json()["id"]
+    assert admin.patch(f"/api/v1/users/{uid}", json={"disabled": True}).status_code == 200
+    assert fresh(service, tokens["other"]) == {401}
+
+
 def test_openapi_documents_every_response(service):
     """Every operation's success response has a schema: a model, or a file's media type."""
     import httpx
