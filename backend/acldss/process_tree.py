@@ -40,11 +40,25 @@ def alive(pid: int) -> bool:
     return state != "Z"  # a zombie has exited; only its parent's wait is missing
 
 
+def ignores_sigterm(pid: int) -> bool:
+    """Whether the process ignores SIGTERM (multiprocessing's resource tracker does: it ends
+    when the last process it serves has ended, and serve is one of them)."""
+    try:
+        for line in (Path("/proc") / str(pid) / "status").read_text().splitlines():
+            if line.startswith("SigIgn:"):
+                return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    except (OSError, ValueError):
+        pass
+    return False
+
+
 def stop_all(pids: list[int], grace_s: float = 10.0) -> None:
-    """SIGTERM to each, SIGKILL to whichever is still alive after ``grace_s``."""
+    """SIGTERM to each, SIGKILL to whichever is still alive after ``grace_s``; one that
+    ignores SIGTERM gets SIGKILL at once (waiting for it would only wait out the grace)."""
+    deaf = [pid for pid in pids if ignores_sigterm(pid)]
     for pid in pids:
         try:
-            os.kill(pid, signal.SIGTERM)
+            os.kill(pid, signal.SIGKILL if pid in deaf else signal.SIGTERM)
         except ProcessLookupError:
             pass
     deadline = time.monotonic() + grace_s

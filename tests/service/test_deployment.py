@@ -100,3 +100,31 @@ def test_sigterm_to_serve_stops_every_process_it_started(start_service):
     while [pid for pid in started if alive(pid)]:
         assert time.monotonic() < deadline, f"still running: {[pid for pid in started if alive(pid)]}"
         time.sleep(0.1)
+
+
+def test_stopping_does_not_wait_out_the_grace_for_a_process_that_ignores_sigterm():
+    """serve's own resource tracker ignores SIGTERM: serve's stop waited the whole 30 s grace
+    for it on every stop, then killed it all the same."""
+    import subprocess
+    import sys
+    import threading
+
+    from acldss.process_tree import ignores_sigterm, stop_all
+
+    deaf = subprocess.Popen([sys.executable, "-c", "import signal, sys; signal.signal(signal.SIGTERM, signal.SIG_IGN); "
+                             "print('ready', flush=True); sys.stdin.read()"], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    hearing = subprocess.Popen([sys.executable, "-c", "import sys; print('ready', flush=True); sys.stdin.read()"],
+                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert deaf.stdout.readline() == hearing.stdout.readline() == "ready\n"
+        assert ignores_sigterm(deaf.pid) and not ignores_sigterm(hearing.pid)
+        stopping = threading.Thread(target=stop_all, args=([deaf.pid, hearing.pid],), kwargs={"grace_s": 3600})
+        stopping.start()
+        assert deaf.wait(timeout=60) == -signal.SIGKILL and hearing.wait(timeout=60) == -signal.SIGTERM
+        stopping.join(timeout=60)
+        assert not stopping.is_alive()  # it returned long before the hour's grace
+    finally:
+        for process in (deaf, hearing):
+            process.kill()
+            process.wait()
