@@ -204,7 +204,10 @@ def test_dragging_the_tibial_tunnel_answers_with_its_candidate(service, page):
     until(page, "document.getElementById('whatif-numbers').textContent.startsWith('[')", timeout_s=60)
     until(page, "!document.getElementById('whatif-add').disabled", timeout_s=60)
     text = page.text_content("#whatif-numbers")
-    anterior, lateral = (float(v) for v in text[1:text.index("]")].split(","))
+    # where the tunnel is, as the typed coordinates show it (the numbers round it to 0.1 mm)
+    anterior, lateral = float(page.input_value("#whatif-anterior")), float(page.input_value("#whatif-lateral"))
+    shown = [float(v) for v in text[1:text.index("]")].split(",")]
+    assert shown == pytest.approx([anterior, lateral], abs=0.051)
     # up and to the right, as far as the plateau and the search disc let it go (the best candidate
     # may sit on an edge, where the tunnel slides along it); never where the server would refuse it
     moved = np.subtract([anterior, lateral], best["tibial_offset_mm"])
