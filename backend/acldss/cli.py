@@ -233,7 +233,7 @@ def cmd_plan(args) -> int:
         print(f"{e.rank:4d} {e.id:24s} {e.ranking_error:10.3f} {e.lachman.difference_from_intact_mm:+10.2f}"
               f" {e.lachman.ikdc_grade:>4s} {gait.peak_graft_strain * 100:8.1f}% "
               f"{gait.slack_fraction * 100:5.0f}% {'yes' if e.pareto else '   '}{odds}")
-    print(f"\n{result.candidates[0].why}")
+    print(f"\nrecommended: {result.candidates[0].name}\n{result.candidates[0].why}")
     if result.uncertainty is not None:
         print(result.uncertainty.summary)
     for failure in result.failed:
@@ -367,6 +367,15 @@ def _has_users() -> bool:
         return session.scalar(select(User.id).limit(1)) is not None
 
 
+def serve_banner(host: str, port: int, viewer_port: int, workers: int, data_dir) -> str:
+    """The line serve starts with: where the web app, the API, its OpenAPI document and the
+    viewers answer (the app has no /docs page: FastAPI's would load a CDN's scripts)."""
+    app = f"http://{host}:{port}"
+    return (f"acldss: web app on {app}/, API on {app}/api/v1 (its OpenAPI document at {app}/openapi.json); "
+            f"plan viewers on their own origin http://{host}:{viewer_port}/viewer/<token>/ "
+            f"(POST .../plans/<job>/viewer for a link); {workers} local worker(s); data in {data_dir}")
+
+
 def cmd_serve(args) -> int:
     import os
     import subprocess
@@ -388,11 +397,7 @@ def cmd_serve(args) -> int:
         subprocess.Popen([sys.executable, "-m", "acldss.cli", "worker", "--workers", str(args.workers)], env=env)
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
     start_reaper_thread()
-    print(f"acldss: web app on http://{args.host}:{args.port}/, API on http://{args.host}:{args.port}/api/v1 "
-          f"(OpenAPI at http://{args.host}:{args.port}/docs); "
-          f"plan viewers on their own origin http://{args.host}:{args.viewer_port}/viewer/<token>/ "
-          f"(POST .../plans/<job>/viewer for a link); "
-          f"{args.workers} local worker(s); data in {config.data_dir}", flush=True)
+    print(serve_banner(args.host, args.port, args.viewer_port, args.workers, config.data_dir), flush=True)
     if not _has_users():
         print("no users yet: create the first admin with  acldss user create --username admin --role admin",
               flush=True)

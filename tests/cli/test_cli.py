@@ -83,3 +83,17 @@ def test_model_landmarks_gives_both_conventions_beside_the_published(shared_test
     assert acl["tibial"]["medial_lateral"]["published"]["source"].startswith("Parkinson")
     missing = run("model", "landmarks", "--shape-model", "/nonexistent")
     assert missing.returncode != 0 and missing.stderr.startswith("error: shape-model:")
+
+
+def test_the_plan_table_names_the_best_candidate_in_words_before_why(tmp_path):
+    options = tmp_path / "options.json"
+    options.write_text(json.dumps({"bundles": ["single"], "tibial_offsets_mm": [[0, 0], [-5, 0]],
+                                   "tensions": [{"pretension_n": 40}]}))
+    result = json.loads(run("plan", "--candidates", str(options), "--json").stdout)
+    best = result["candidates"][0]
+    out = run("plan", "--candidates", str(options))
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[2].split()[:2] == ["1", best["id"]]  # the table's id column keeps the code
+    said = lines.index(f"recommended: {best['name']}")
+    assert lines[said + 1] == best["why"]
