@@ -5,7 +5,17 @@ import pytest
 from acldss.knee.model import acl_deficient, load_model, with_spec
 from acldss.knee.schema import SPHERICAL_MODEL, Gravity
 from paths import SHARED
-from service import PATIENT, Service, clinician_made_by, environment, free_port, patient_of, reset_postgres, reset_redis
+from service import (
+    PATIENT,
+    Service,
+    clinician_made_by,
+    drop_postgres,
+    environment,
+    free_port,
+    patient_of,
+    reset_postgres,
+    reset_redis,
+)
 
 # A test's layer is its folder: these folders' tests carry the marker of the same name, and
 # the service's and the browser's are slow too (each module starts a server, 15-25 s)
@@ -16,6 +26,10 @@ def pytest_collection_modifyitems(items):
     for item in items:
         for marker in LAYER_MARKERS.get(Path(item.path).parent.name, ()):
             item.add_marker(marker)
+
+def pytest_sessionfinish(session):
+    drop_postgres()  # this run's (or this worker's) PostgreSQL test database
+
 
 # Plans in the tests go without the walking trial unless a test gives it (the gait column
 # costs a plan about a second a candidate: most tests plan for other reasons); test_gait,

@@ -19,10 +19,12 @@ import httpx
 from sqlalchemy import create_engine, text
 
 # Under pytest-xdist each worker has a PostgreSQL database and a Redis database of its own,
-# so two workers' services never share rows or queue messages
+# so two workers' services never share rows or queue messages; the database is this run's
+# too (another run beside it, on this shared machine, would empty it under the tests)
 WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")  # gw0, gw1, ...; empty without xdist
+RUN = os.environ.get("PYTEST_XDIST_TESTRUNUID", "")[:12] or str(os.getpid())
 POSTGRES_SERVER = "postgresql+psycopg://postgres@127.0.0.1:5432"
-POSTGRES_URL = f"{POSTGRES_SERVER}/test_{WORKER}" if WORKER else f"{POSTGRES_SERVER}/test"
+POSTGRES_URL = f"{POSTGRES_SERVER}/test_{RUN}_{WORKER or 'main'}"
 REDIS_URL = f"redis://127.0.0.1:6379/{15 - int(WORKER.removeprefix('gw') or 0)}"
 PG_BIN = next(iter(sorted(Path("/usr/lib/postgresql").glob("*/bin"))), None)
 
@@ -33,19 +35,34 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def reset_postgres() -> None:
-    if WORKER:  # this worker's database, made on first use
-        admin = create_engine(f"{POSTGRES_SERVER}/test", isolation_level="AUTOCOMMIT")
+def _on_the_server(statement: str = "") -> bool:
+    """``statement`` about this run's database (``{name}``), run from the server's ``test``
+    database; then whether this run's database exists."""
+    name = POSTGRES_URL.rsplit("/", 1)[1]
+    admin = create_engine(f"{POSTGRES_SERVER}/test", isolation_level="AUTOCOMMIT")
+    try:
         with admin.connect() as connection:
-            name = POSTGRES_URL.rsplit("/", 1)[1]
-            if not connection.scalar(text("SELECT 1 FROM pg_database WHERE datname = :n"), {"n": name}):
-                connection.execute(text(f'CREATE DATABASE "{name}"'))
+            if statement:
+                connection.execute(text(statement.format(name=name)))
+            return bool(connection.scalar(text("SELECT 1 FROM pg_database WHERE datname = :n"), {"n": name}))
+    finally:
         admin.dispose()
+
+
+def reset_postgres() -> None:
+    if not _on_the_server():  # this run's and worker's database, made on first use
+        _on_the_server('CREATE DATABASE "{name}"')
     engine = create_engine(POSTGRES_URL)
     with engine.begin() as connection:
         connection.execute(text("DROP SCHEMA public CASCADE"))
         connection.execute(text("CREATE SCHEMA public"))
     engine.dispose()
+
+
+def drop_postgres() -> None:
+    """This run's database dropped, if it made one (at the end of the run)."""
+    with suppress(Exception):  # no server, or none made: nothing to drop
+        _on_the_server('DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
 def empty_database(backend: str, tmp_path: Path) -> str:
