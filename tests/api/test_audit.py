@@ -1,5 +1,5 @@
 """Every route of the API writes its audit row, in the request's transaction, before the
-answer: a walk over all of OpenAPI's operations on a started server, each called as a
+answer: a walk over all of OpenAPI's operations (in this process), each called as a
 clinician or admin would, the audit table read after each answer.  A new route without
 an entry here fails the walk."""
 
@@ -7,20 +7,21 @@ import time
 
 import pytest
 from acldss.db.models import AuditEntry
+from in_process import in_process
 from service import INJURED, PATIENT, SMALL_PLAN, wait_for
-from sqlalchemy import create_engine, func, select
+from sqlalchemy import func, select
 
 
 @pytest.fixture(scope="module")
-def service(start_service):
-    return start_service("audit")
+def service(tmp_path_factory):
+    yield from in_process(tmp_path_factory.mktemp("audit"))
 
 
 class Walk:
     """Calls routes and checks that each answer was preceded by a new audit row."""
 
     def __init__(self, service):
-        self.engine = create_engine(f"sqlite:///{service.env['ACLDSS_DATA_DIR']}/acldss.db")
+        self.engine = service.database()
         self.walked: set[tuple[str, str]] = set()
 
     def rows(self) -> int:

@@ -1,27 +1,25 @@
-"""The audit trail of what was refused, over HTTP on a started server: failed and throttled
-log-ins and current-password checks, another clinician's objects (answered 404 as if they
-did not exist), an admin's route, and every use of a viewer link, each row written in a
-transaction of its own (the refused request's rolls back) and kept after the throttle's
-attempts are pruned; and viewer links that end with the log-in that made them, a new
-password or their user's disabling."""
+"""The audit trail of what was refused (in this process): failed and throttled log-ins and
+current-password checks, another clinician's objects (answered 404 as if they did not
+exist) and an admin's route, each row written in a transaction of its own (the refused
+request's rolls back) and kept after the throttle's attempts are pruned.  The viewer links'
+refusals are tests/service/test_viewer_access.py's (the viewer's own listener)."""
 
 import time
 
 import httpx
 import pytest
-import viser
-import websockets.sync.client
 from acldss.db.models import AuditEntry, LoginAttempt
+from in_process import in_process
 from service import INJURED, PATIENT, SMALL_PLAN, patient_of, planned_patient
-from sqlalchemy import create_engine, func, select
-from websockets.exceptions import ConnectionClosed
+from sqlalchemy import func, select
 
 WINDOW_S = 5  # ACLDSS_LOGIN_WINDOW_S: the attempts are pruned after it
 
 
 @pytest.fixture(scope="module")
-def service(start_service):
-    return start_service("audit-failures", ACLDSS_LOGIN_WINDOW_S=str(WINDOW_S), ACLDSS_LOGIN_USER_FAILURES="2")
+def service(tmp_path_factory):
+    yield from in_process(tmp_path_factory.mktemp("audit-failures"), ACLDSS_LOGIN_WINDOW_S=str(WINDOW_S),
+                          ACLDSS_LOGIN_USER_FAILURES="2")
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +31,7 @@ def planned(service):
 
 @pytest.fixture(scope="module")
 def engine(service):
-    engine = create_engine(f"sqlite:///{service.env['ACLDSS_DATA_DIR']}/acldss.db")
+    engine = service.database()
     yield engine
     engine.dispose()
 
@@ -52,7 +50,7 @@ def account(admin: httpx.Client, username: str, role: str = "clinician") -> int:
 
 
 def log_in(service, username: str, password: str = "wrong-password!") -> httpx.Response:
-    return httpx.post(f"{service.url}/api/v1/auth/token", data={"username": username, "password": password})
+    return service.client().post("/api/v1/auth/token", data={"username": username, "password": password})
 
 
 def test_failed_and_throttled_log_ins_are_audited_and_outlive_the_attempts(service, admin, engine):
@@ -104,54 +102,3 @@ def test_another_clinicians_objects_are_not_found_and_audited(service, admin, pl
         ("delete", "exam_test", str(test_id), pid, "denied"), ("read", "job", plan_id, pid, "denied"),
         ("delete", "api_key", str(key_id), None, "denied"), ("create", "user", None, None, "denied")]
     assert owner.get(f"/api/v1/patients/{pid}/exam-tests").json()["total"] >= 1  # nothing was done
-
-
-def link(client: httpx.Client, pid: int, plan_id: str) -> str:
-    opened = client.post(f"/api/v1/patients/{pid}/plans/{plan_id}/viewer")
-    assert opened.status_code == 201, opened.text
-    return opened.json()["url"].rstrip("/")
-
-
-def page(url: str) -> int:
-    return httpx.get(f"{url}/", timeout=60).status_code
-
-
-def test_a_viewer_link_ends_with_the_log_in_that_made_it(service, planned, engine):
-    _, pid, plan_id = planned
-    ending, staying = service.login("dr-view"), service.login("dr-view")
-    ended, kept = link(ending, pid, plan_id), link(staying, pid, plan_id)
-    assert page(ended) == 200 and page(kept) == 200
-    socket = websockets.sync.client.connect(ended.replace("http://", "ws://"), max_size=None,
-                                            subprotocols=[f"viser-v{viser.__version__}"])
-    socket.recv(timeout=30)  # the scene begins to arrive
-    assert ending.post("/api/v1/auth/logout").status_code == 204
-    assert page(ended) == 404 and page(kept) == 200
-    with pytest.raises(ConnectionClosed) as closed:  # the open socket too, within the viewer's recheck
-        while True:
-            socket.recv(timeout=30)
-    assert closed.value.rcvd.code == 4401
-    uses = refusals(engine, resource="plan_viewer", address="127.0.0.1")
-    assert ("read", "plan_viewer", plan_id, pid, "denied") in uses
-    assert uses.count(("read", "plan_viewer", plan_id, pid, "ok")) >= 4  # three pages and the socket
-
-
-def test_a_new_password_ends_every_viewer_link(service, admin, planned):
-    _, pid, plan_id = planned
-    account(admin, "admin-pw", "admin")  # admins see every patient
-    other = service.login("admin-pw")
-    url = link(other, pid, plan_id)
-    assert page(url) == 200
-    assert other.post("/api/v1/users/me/password", json={"current_password": "a-long-password",
-                                                          "new_password": "another-long-password"}).status_code == 204
-    assert page(url) == 404
-
-
-def test_a_disabled_users_viewer_link_is_refused_and_audited(service, admin, planned, engine):
-    _, pid, plan_id = planned
-    uid = account(admin, "admin-off", "admin")
-    url = link(service.login("admin-off"), pid, plan_id)
-    assert page(url) == 200
-    assert admin.patch(f"/api/v1/users/{uid}", json={"disabled": True}).status_code == 200
-    assert page(url) == 404
-    assert refusals(engine, user_id=uid, resource="plan_viewer", address="127.0.0.1") == [
-        ("read", "plan_viewer", plan_id, pid, "ok"), ("read", "plan_viewer", plan_id, pid, "denied")]

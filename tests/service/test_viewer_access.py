@@ -1,7 +1,8 @@
 """The viewer's link over HTTP and its websocket on a started server: the viewer answers
 on its own listener (its own origin) and the app's listener not at all, another site's
-page is refused, an open socket is closed when its link expires, and a deleted patient's
-viewer answers 404."""
+page is refused, an open socket is closed when its link expires or stops holding (its
+log-in ended, a new password, its user disabled), every use of a link is audited, refused
+or not, and a deleted patient's viewer answers 404."""
 
 from datetime import timedelta
 
@@ -10,9 +11,9 @@ import numpy as np
 import pytest
 import viser
 import websockets.sync.client
-from acldss.db.models import Token, TokenKind, now
+from acldss.db.models import AuditEntry, Token, TokenKind, now
 from service import INJURED, PATIENT, SMALL_PLAN, planned_patient, wait_for
-from sqlalchemy import create_engine, update
+from sqlalchemy import create_engine, select, update
 from viser_client import ViserClient
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
@@ -103,6 +104,71 @@ def test_a_plans_viewer_shows_its_newest_optimum(service, planned):
         client.close()
     drawn = [m for m in messages if m["type"] == "LineSegmentsMessage" and m["name"] == "/tibia/optimum_region"]
     assert drawn and np.asarray(drawn[-1]["props"]["points"]).reshape(-1, 2, 3).shape[0] == len(region)
+
+
+@pytest.fixture(scope="module")
+def engine(service):
+    engine = create_engine(f"sqlite:///{service.env['ACLDSS_DATA_DIR']}/acldss.db")
+    yield engine
+    engine.dispose()
+
+
+def refusals(engine, **where) -> list[tuple]:
+    """(action, resource, resource_id, patient_id, outcome) of the audit rows matching ``where``, oldest first."""
+    with engine.connect() as connection:
+        rows = connection.execute(select(AuditEntry).filter_by(**where).order_by(AuditEntry.id)).all()
+    return [(r.action, r.resource, r.resource_id, r.patient_id, r.outcome) for r in rows]
+
+
+def account(admin: httpx.Client, username: str, role: str = "clinician") -> int:
+    made = admin.post("/api/v1/users", json={"username": username, "password": "a-long-password", "role": role})
+    assert made.status_code == 201, made.text
+    return made.json()["id"]
+
+
+def page(url: str) -> int:
+    return httpx.get(f"{url}/", timeout=60).status_code
+
+
+def test_a_viewer_link_ends_with_the_log_in_that_made_it(service, planned, engine):
+    _, pid, plan_id = planned
+    ending, staying = service.login("dr-view"), service.login("dr-view")
+    ended, kept = link(ending, pid, plan_id), link(staying, pid, plan_id)
+    assert page(ended) == 200 and page(kept) == 200
+    socket = connect(ended)
+    socket.recv(timeout=30)  # the scene begins to arrive
+    assert ending.post("/api/v1/auth/logout").status_code == 204
+    assert page(ended) == 404 and page(kept) == 200
+    with pytest.raises(ConnectionClosed) as closed:  # the open socket too, within the viewer's recheck
+        while True:
+            socket.recv(timeout=30)
+    assert closed.value.rcvd.code == 4401
+    uses = refusals(engine, resource="plan_viewer", address="127.0.0.1")
+    assert ("read", "plan_viewer", plan_id, pid, "denied") in uses
+    assert uses.count(("read", "plan_viewer", plan_id, pid, "ok")) >= 4  # three pages and the socket
+
+
+def test_a_new_password_ends_every_viewer_link(service, admin, planned):
+    _, pid, plan_id = planned
+    account(admin, "admin-pw", "admin")  # admins see every patient
+    other = service.login("admin-pw")
+    url = link(other, pid, plan_id)
+    assert page(url) == 200
+    assert other.post("/api/v1/users/me/password", json={"current_password": "a-long-password",
+                                                          "new_password": "another-long-password"}).status_code == 204
+    assert page(url) == 404
+
+
+def test_a_disabled_users_viewer_link_is_refused_and_audited(service, admin, planned, engine):
+    _, pid, plan_id = planned
+    uid = account(admin, "admin-off", "admin")
+    url = link(service.login("admin-off"), pid, plan_id)
+    assert page(url) == 200
+    assert admin.patch(f"/api/v1/users/{uid}", json={"disabled": True}).status_code == 200
+    assert page(url) == 404
+    assert refusals(engine, user_id=uid, resource="plan_viewer", address="127.0.0.1") == [
+        ("read", "plan_viewer", plan_id, pid, "ok"), ("read", "plan_viewer", plan_id, pid, "denied")]
+
 
 
 def test_a_deleted_patients_viewer_is_gone(service, planned):
