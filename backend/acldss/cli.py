@@ -410,6 +410,32 @@ def cmd_serve(args) -> int:
     return 0
 
 
+def cmd_demo(args) -> int:
+    """serve on a demo folder of its own, with a demo clinician and two example patients
+    calibrated and planned through the API (acldss/demo.py)."""
+    from . import demo
+
+    if args.workers < 1:
+        raise ValueError("workers: the demo's calibrations and plans need at least one local worker")
+    folder = demo.demo_folder(args.data_dir, reset=args.reset)
+    examples = demo.example_patients(demo.examples_folder(args.examples))
+    set_aside = demo.use_folder(folder)
+    user_id, password = demo.demo_clinician()
+    url = f"http://{args.host}:{args.port}/"
+    print(f"acldss demo: data in {folder} (the demo's own: not your data folder)", flush=True)
+    if set_aside:
+        print(f"demo: {', '.join(set_aside)} set aside: the demo keeps its database, queue and key in its folder",
+              flush=True)
+    if password is not None:
+        print(f"demo: log in at {url} as {demo.USERNAME} with the password {password}  (shown this once: keep it, "
+              "or start afresh with acldss demo --reset)", flush=True)
+    else:
+        print(f"demo: log in at {url} as {demo.USERNAME} with the password printed when this folder was made "
+              "(forgotten? acldss demo --reset starts afresh with a new one)", flush=True)
+    demo.seed_in_background(args.host, args.port, user_id, examples)
+    return cmd_serve(args)
+
+
 def _exit_on_sigterm(signum, frame) -> None:
     """SIGTERM as an exit that runs serve's clean-up (uvicorn re-raises the signal it caught
     once it has shut down; the default action would end serve with its children running)."""
@@ -677,16 +703,25 @@ def parser() -> argparse.ArgumentParser:
     imp.set_defaults(func=cmd_model_import_osim)
 
     serve = sub.add_parser("serve", help="migrate the database, start the API and local workers")
-    serve.add_argument("--host", default="127.0.0.1")
-    serve.add_argument("--port", type=int, default=8000, help="the web app and API (default 8000)")
-    serve.add_argument("--viewer-port", type=int, default=8001,
-                       help="the 3D viewer, on an origin of its own so its script cannot reach the app (default 8001)")
-    serve.add_argument("--workers", type=int, default=2, help="local job workers (0: none)")
-    serve.add_argument("--api-workers", type=int, default=2, help="API server processes (default 2)")
-    serve.add_argument("--forwarded-allow-ips", metavar="ADDRESSES",
-                       help="the reverse proxies whose X-Forwarded-For names the client (comma-separated "
-                            "addresses or networks; default ACLDSS_TRUSTED_PROXIES, else none)")
     serve.set_defaults(func=cmd_serve)
+    demo = sub.add_parser("demo", help="serve on a demo data folder with a demo clinician and two example patients "
+                                       "calibrated and planned (its password printed once)")
+    demo.add_argument("--data-dir", default="var-demo",
+                      help="the demo's own data folder (default ./var-demo; never the real one)")
+    demo.add_argument("--reset", action="store_true", help="empty the demo folder first: new clinician and patients")
+    demo.add_argument("--examples", help="the example files (default: the repository's examples/)")
+    demo.set_defaults(func=cmd_demo)
+    for sp in (serve, demo):
+        sp.add_argument("--host", default="127.0.0.1")
+        sp.add_argument("--port", type=int, default=8000, help="the web app and API (default 8000)")
+        sp.add_argument("--viewer-port", type=int, default=8001,
+                        help="the 3D viewer, on an origin of its own so its script cannot reach the app (default 8001)")
+        sp.add_argument("--workers", type=int, default=2,
+                        help="local job workers (0: none)" if sp is serve else "local job workers (at least 1)")
+        sp.add_argument("--api-workers", type=int, default=2, help="API server processes (default 2)")
+        sp.add_argument("--forwarded-allow-ips", metavar="ADDRESSES",
+                        help="the reverse proxies whose X-Forwarded-For names the client (comma-separated "
+                             "addresses or networks; default ACLDSS_TRUSTED_PROXIES, else none)")
     work = sub.add_parser("worker", help="run job workers (for more machines)")
     work.add_argument("--workers", type=int, default=2)
     work.set_defaults(func=cmd_worker)
@@ -810,7 +845,7 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-SERVERS = ("serve", "worker")  # a client hanging up on them must not kill them (SIGPIPE stays ignored)
+SERVERS = ("serve", "demo", "worker")  # a client hanging up on them must not kill them (SIGPIPE stays ignored)
 
 
 def main(argv: list[str] | None = None) -> int:

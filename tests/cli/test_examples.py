@@ -1,5 +1,5 @@
 """The example files (examples/), each read by the command that uses it and its result
-checked."""
+checked; and ``acldss demo`` on a folder of its own: run twice, it makes nothing twice."""
 
 import csv
 import json
@@ -12,6 +12,7 @@ from acldss.calibration.inputs import DEVICE_NOISE, PatientIn, read_exam
 from acldss.planning.candidates import PlanOptions
 from acldss.protocols.stress import TESTS
 from acldss.reports.batch import read_patients, record_examination
+from demo_service import READY_LINE, SEEDED_WITHIN_S, demo_service, start_demo
 from paths import ROOT
 
 EXAMPLES = ROOT / "examples"
@@ -121,3 +122,64 @@ def test_the_batch_writes_three_reports(source, codes, tmp_path):
     assert sorted(p.stem for p in tmp_path.glob("*.html")) == codes
     grafts = tuple(json.loads(OPTIONS.read_text())["grafts"])
     assert all(r["recommended_candidate"].endswith(grafts) for r in rows)
+
+
+def demo_counts(folder):
+    """The demo database's users, patients (by code), exam tests and jobs (by kind and status)."""
+    import sqlite3
+
+    with sqlite3.connect(folder / "acldss.db") as db:
+        return {"users": db.execute("SELECT username, role FROM users").fetchall(),
+                "patients": sorted(r[0] for r in db.execute("SELECT code FROM patients")),
+                "tests": db.execute("SELECT count(*) FROM exam_tests").fetchone()[0],
+                "jobs": sorted(db.execute("SELECT kind, status FROM jobs").fetchall())}
+
+
+@pytest.mark.slow
+@pytest.mark.service
+def test_the_demo_run_twice_makes_nothing_twice(tmp_path):
+    """The first run makes the clinician (its password printed), the two patients and their
+    jobs; a second run on the same folder prints how to log in without a password and finds
+    everything there; --reset starts afresh with a new password.  The data folder the
+    environment names is never written."""
+    real, folder = tmp_path / "real", tmp_path / "demo"
+    service = demo_service(real)
+    try:
+        first = start_demo(service, folder)
+        password = first.password()
+        first.wait_for(READY_LINE, SEEDED_WITHIN_S)
+        first.stop()
+        made = demo_counts(folder)
+        assert made["users"] == [("demo", "clinician")] and made["patients"] == ["P-001", "P-201"]
+        assert made["jobs"] == [("calibration", "succeeded")] * 2 + [("plan", "succeeded")] * 2
+        assert made["tests"] == len(read_exam(EXAM).tests) + 6  # P-201: Lachman, drawer and valgus of both knees
+
+        second = start_demo(service, folder)
+        second.wait_for(READY_LINE, 300)
+        second.stop()
+        assert demo_counts(folder) == made
+        assert not any(password in line for line in second.lines)
+        assert any("the password printed when this folder was made" in line for line in second.lines)
+
+        third = start_demo(service, folder, "--reset")
+        assert third.password() != password
+        third.stop()
+        assert demo_counts(folder)["users"] == [("demo", "clinician")]
+        assert not real.exists()
+    finally:
+        service.stop()
+
+
+@pytest.mark.parametrize(("made", "options"), [("the real folder", ()), ("a folder of other files", ("--reset",))])
+def test_the_demo_refuses_a_folder_that_is_not_its_own(made, options, tmp_path):
+    """Neither the data folder the environment names nor a folder with files and no demo
+    marker is used, or emptied by --reset: an error line, and the files as they were."""
+    real = tmp_path / "var"
+    folder = real if made == "the real folder" else tmp_path / "elsewhere"
+    folder.mkdir()
+    (folder / "acldss.db").write_text("a real database")
+    out = subprocess.run([sys.executable, "-m", "acldss.cli", "demo", "--data-dir", str(folder), *options],
+                         capture_output=True, text=True, env=demo_service(real).env, timeout=120)
+    assert out.returncode == 2 and out.stderr.startswith("error: data-dir:"), out.stderr
+    assert [p.name for p in folder.iterdir()] == ["acldss.db"]
+    assert (folder / "acldss.db").read_text() == "a real database"

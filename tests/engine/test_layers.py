@@ -22,6 +22,7 @@ BELOW = {
     "api": ENGINE | {"protocols", "parallel", "calibration", "planning", "reports", "viewer", "opensim", "outcomes",
                      "gait", "jobs", "db", "config"},
 }
+BELOW["demo"] = BELOW["api"] | {"api"}  # beside the command line: it seeds the service through the API
 
 
 def imported_layers(source: str, parts: tuple[str, ...]) -> set[str]:
