@@ -40,8 +40,8 @@ ACLDSS_HASH_CONCURRENCY password hashes computed at once per process (default 2;
 ACLDSS_MAX_BODY_BYTES largest request body the API reads (default 4 MiB); larger ones get 413
 ACLDSS_GAIT_TRIAL     folder of the walking trial plans judge gait by (OpenSim files: *_ik.mot, *_grf.mot,
                       the ExternalLoads .xml and the .osim; default: the shared test data beside a source
-                      checkout, ../shared/testdata/gait; "off": none); without one, plans' gait column is
-                      the schematic sweep
+                      checkout, ../shared/testdata/gait, and none for an installed wheel; "off": none);
+                      without one, plans' gait column is the schematic sweep
 """
 
 from __future__ import annotations
@@ -51,6 +51,8 @@ import secrets
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+
+from .resources import checkout_shared
 
 # generous bounds, not estimates: a default calibration takes 1-10 s, a default plan 10-60 s, a
 # plan over 64 knees drawn from the posterior a few minutes, a report a plan's time and a page
@@ -146,11 +148,11 @@ def settings() -> Settings:
     )
 
 
-CHECKOUT_TRIAL = Path(__file__).resolve().parents[3] / "shared" / "testdata" / "gait"
+CHECKOUT_TRIAL = checkout_shared("gait")  # None for an installed wheel: ACLDSS_GAIT_TRIAL names its trial
 
 
 def gait_trial() -> Path | None:
     """The walking trial's folder (read alone: the CLI's simulations need no data folder)."""
     if value := os.environ.get("ACLDSS_GAIT_TRIAL"):
         return None if value == "off" else Path(value).resolve()
-    return CHECKOUT_TRIAL if CHECKOUT_TRIAL.is_dir() else None
+    return CHECKOUT_TRIAL if CHECKOUT_TRIAL is not None and CHECKOUT_TRIAL.is_dir() else None

@@ -1,15 +1,13 @@
-"""Alembic, configured in code: the migrations live in ``migrations/`` at the project root."""
+"""Alembic, configured in code: the migrations ship in the package (``resources.MIGRATIONS``,
+the project's ``migrations/`` in a checkout)."""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 from alembic import command
 from alembic.config import Config
 
 from ..config import settings
-
-MIGRATIONS = Path(__file__).resolve().parents[3] / "migrations"
+from ..resources import MIGRATIONS
 
 
 def alembic_config(url: str | None = None) -> Config:

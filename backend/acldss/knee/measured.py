@@ -44,6 +44,8 @@ import igl
 import numpy as np
 import trimesh
 
+from ..resources import checkout_shared
+
 MRI_TO_MODEL = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 """Model axes from the meshes' MRI axes: (x lateral, y anterior, z superior) -> (x anterior,
 y superior, z lateral)."""
@@ -173,12 +175,18 @@ def _femoral_side(entry: dict, femur_vertices: np.ndarray, ligament: ET.Element,
     return points[-1], float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
 
 
-CHECKOUT_SHAPE_MODEL = Path(__file__).resolve().parents[4] / "shared" / "testdata" / "knee-ssm"
+CHECKOUT_SHAPE_MODEL = checkout_shared("knee-ssm")  # None for an installed wheel: ACLDSS_SHAPE_MODEL names it
 
 
 def shape_model_folder() -> Path:
-    """The shape model's folder: ``ACLDSS_SHAPE_MODEL``, else the shared data beside a source checkout."""
-    return Path(os.environ.get("ACLDSS_SHAPE_MODEL") or CHECKOUT_SHAPE_MODEL)
+    """The shape model's folder: ``ACLDSS_SHAPE_MODEL``, else the shared data beside a source checkout;
+    an installed wheel has no default, and says so."""
+    if value := os.environ.get("ACLDSS_SHAPE_MODEL"):
+        return Path(value)
+    if CHECKOUT_SHAPE_MODEL is None:
+        raise ValueError("shape-model: an installed acldss has no default shape model: set ACLDSS_SHAPE_MODEL to "
+                         "its folder (knee-ssm) or give --shape-model")
+    return CHECKOUT_SHAPE_MODEL
 
 
 def load_measured_knee(folder: Path, knee: str = "mean", osim: Path | None = None) -> MeasuredKnee:

@@ -13,6 +13,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from ..resources import KNEE_MODELS
 from .contact import ContactSurface
 from .foundation import foundation_modulus
 from .measured import MRI_TO_MODEL
@@ -20,7 +21,7 @@ from .menisci import rim_meniscus
 from .schema import Contact, MeshFile
 from .surface_field import field_for_mesh
 
-MODELS_DIR = Path(__file__).resolve().parents[3] / "models" / "knee"
+MODELS_DIR = KNEE_MODELS
 MM = 1e-3
 MIN_THICKNESS_MM = 0.5  # a face over a cartilage edge measures almost none: the foundation needs some
 

@@ -15,6 +15,8 @@ from typing import Annotated, Literal
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from ..resources import KNEE_MODELS
+
 SCHEMA_VERSION = 1
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
@@ -449,7 +451,7 @@ def load_spec(path: str | Path) -> KneeSpec:
 
 
 # the generic knee every patient's is personalised from (the API's and CLI's "generic" model)
-DEFAULT_MODEL = Path(__file__).resolve().parents[3] / "models" / "knee" / "anatomic.toml"
+DEFAULT_MODEL = KNEE_MODELS / "anatomic.toml"
 # the first round's knee (one sphere per condyle, no meniscal horn), kept for comparison
 SPHERICAL_MODEL = DEFAULT_MODEL.with_name("spherical.toml")
 

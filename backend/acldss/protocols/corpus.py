@@ -14,7 +14,9 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-DEFAULT_DIRECTORY = Path(__file__).resolve().parents[3] / "models" / "knee" / "reference"
+from ..resources import KNEE_MODELS
+
+DEFAULT_DIRECTORY = KNEE_MODELS / "reference"
 
 COLUMNS = ("protocol", "state", "flexion_deg", "load", "load_value", "load_unit", "measure", "mean", "sd", "n", "unit",
            "source_location", "recalled", "notes", "subjects")
