@@ -1,6 +1,7 @@
 """The shape model's 20 cohort knees built by the measured knee's path (the mean's nodes on
 each knee's own meshes, the generic knee's body, joint and muscles), each through the
-laxity tests and the pivot shift, intact and ACL-deficient; the spread over the cohort
+laxity tests and the pivot shift, intact and ACL-deficient, each with the generic measured
+knee's identified strain offsets and menisci (bench/identify.py); the spread over the cohort
 beside the mean knee's.  A knee that gives way under a protocol is counted and named.
 
     python bench/cohort.py [--knees S001,S002,...] [--shape-model FOLDER]
@@ -18,11 +19,13 @@ from acldss.knee.measured import load_measured_knee, mesh_files, shape_model_fol
 from acldss.knee.measured_spec import measured_spec
 from acldss.knee.model import acl_deficient, compile_model
 from acldss.knee.schema import DEFAULT_MODEL, load_spec
+from acldss.protocols.identification import with_offsets
 from acldss.protocols.lachman import lachman
 from acldss.protocols.pivot_shift import pivot_shift
 from acldss.protocols.stress import simulate
 
 COHORT = [f"S{k:03d}" for k in range(1, 21)]
+MEASURED_MODEL = DEFAULT_MODEL.with_name("measured.toml")
 FIGURES = {  # name: (what it runs, what it reads)
     "lachman 25 deg, 134 N (mm)": lambda knee: lachman(knee, 25.0).at(134.0),
     "anterior drawer 90 deg, 134 N (mm)": lambda knee: simulate(knee, "anterior_drawer").points[-1].reading,
@@ -42,9 +45,19 @@ def _pivot(knee, flexion):
     return result.points[0]
 
 
-def knee_model(folder: Path, name: str):
+def identified(folder: Path) -> tuple[dict[str, float], list]:
+    """The generic measured knee's identified offsets (its strands' reference strains less the
+    shape model's, one per group) and menisci, which every cohort knee takes."""
+    generic = load_spec(MEASURED_MODEL)
+    ssm = {s.name: s.reference_strain for s in load_measured_knee(folder, "mean").strands}
+    offsets = {b.group: b.reference_strain - ssm[b.name] for b in generic.ligaments}
+    return offsets, generic.contact.surfaces.menisci
+
+
+def knee_model(folder: Path, name: str, offsets: dict[str, float], menisci: list):
     knee = load_measured_knee(folder, name)
-    return compile_model(measured_spec(knee, load_spec(DEFAULT_MODEL), mesh_files(folder, name), f"cohort knee {name}"))
+    spec = measured_spec(knee, load_spec(DEFAULT_MODEL), mesh_files(folder, name), f"cohort knee {name}", menisci=menisci)
+    return with_offsets(compile_model(spec), offsets)
 
 
 def readings(model) -> dict[str, dict[str, float | None]]:
@@ -65,8 +78,9 @@ def main():
     args = parser.parse_args()
     folder = Path(args.shape_model) if args.shape_model else shape_model_folder()
     started = time.perf_counter()
-    mean = readings(knee_model(folder, "mean"))
-    cohort = {name: readings(knee_model(folder, name)) for name in args.knees.split(",")}
+    offsets, menisci = identified(folder)
+    mean = readings(knee_model(folder, "mean", offsets, menisci))
+    cohort = {name: readings(knee_model(folder, name, offsets, menisci)) for name in args.knees.split(",")}
     print(f"{len(cohort)} cohort knees in {time.perf_counter() - started:.0f} s (the mean knee's figure; the cohort's "
           "mean +- SD and range; how many gave way)")
     for figure in FIGURES:

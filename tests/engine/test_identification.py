@@ -8,7 +8,7 @@ import pytest
 from acldss.knee.model import load_model
 from acldss.knee.schema import DEFAULT_MODEL
 from acldss.protocols.corpus import load_corpus
-from acldss.protocols.identification import identify, predict, simulable, with_offsets
+from acldss.protocols.identification import group_parameter, identify, predict, simulable, with_offsets
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +46,7 @@ def test_a_fit_to_the_knees_own_readings_finds_their_offsets(knee):
     templates.append(_row(corpus, file="rotation_varus_valgus.csv", state="intact", flexion_deg=30.0))
     target = with_offsets(knee, truth)
     rows = [dataclasses.replace(r, mean=predict(target, r).value, sd=0.02) for r in templates]
-    found = identify(knee, rows, [], list(truth), max_evaluations=20)
+    found = identify(knee, rows, [], [group_parameter(g) for g in truth], max_evaluations=20)
     for group, value in truth.items():
-        assert found.offsets[group] == pytest.approx(value, abs=0.004)
+        assert found.values[group] == pytest.approx(value, abs=0.004)
     assert max(abs(r.error) for r in found.fitted) < 0.1

@@ -4,18 +4,16 @@ outline and as high as the published peripheral height, its free edge the publis
 in, and with the arcs chosen for the measured knee it covers as much of each plateau as MRI
 shows (Bloecker et al. 2011: 50 % medial, 58 % lateral; models/knee/reference/menisci)."""
 
+import igl
 import numpy as np
 import pytest
-from acldss.knee.measured_contact import MODELS_DIR, plateau_mesh, read_mesh
+from acldss.knee.measured_contact import MODELS_DIR, femoral_ceiling, plateau_mesh, read_mesh
+from acldss.knee.measured_spec import MENISCI
 from acldss.knee.menisci import RADIAL_SAMPLES, plateau_coverage, rim_meniscus
-from acldss.knee.schema import RimMeniscus, load_spec
+from acldss.knee.schema import load_spec
 from scipy.spatial import cKDTree
 
-# Dhananjaya et al. 2014 (anterior horn, body, posterior horn) and Bruns et al. 2014 (extrusion)
-MEDIAL = RimMeniscus(compartment="medial", width_mm=[10.5, 7.8, 13.9], height_mm=[6.3, 5.2, 6.9], extrusion_mm=1.6,
-                     gap_deg=120.0, youngs_modulus_mpa=20.0)
-LATERAL = RimMeniscus(compartment="lateral", width_mm=[11.8, 8.6, 12.0], height_mm=[4.8, 6.4, 7.0], extrusion_mm=0.6,
-                      gap_deg=100.0, youngs_modulus_mpa=20.0)
+MEDIAL, LATERAL = MENISCI
 
 
 @pytest.fixture(scope="module")
@@ -49,3 +47,33 @@ def test_the_wedge_has_the_published_shape_on_the_real_rim(plateaus, meniscus):
     assert np.median(outside) == pytest.approx(meniscus.extrusion_mm, abs=1.0)
     assert thickness.max() == pytest.approx(max(meniscus.height_mm), rel=0.1)
     assert np.all(periphery[:, 1] > free_edge[:, 1])  # the wedge rises to its periphery
+
+
+@pytest.fixture(scope="module")
+def femoral():
+    surfaces = load_spec(MODELS_DIR / "measured.toml").contact.surfaces
+    return read_mesh(surfaces.femoral_cartilage, surfaces.axes)
+
+
+def test_the_ceiling_lies_on_the_femoral_cartilage(femoral, plateaus):
+    """Each point the ceiling finds over the plateau is on the femur's surface (libigl's distance)."""
+    xz = plateaus["medial"][0][:, [0, 2]][::10]
+    height = femoral_ceiling(femoral)(xz)
+    found = ~np.isnan(height)
+    assert found.mean() > 0.5
+    points = np.column_stack([xz[found, 0], height[found], xz[found, 1]])
+    distance = np.sqrt(igl.point_mesh_squared_distance(points, femoral[0], femoral[1])[0])
+    assert distance.max() < 1e-6
+
+
+@pytest.mark.parametrize("meniscus", MENISCI)
+def test_the_wedge_fills_no_more_than_the_gap_under_the_femur(plateaus, femoral, meniscus):
+    """At the reference pose the meniscus stays below the femur; the published wedge alone would
+    have stood into the condyle (by more than 0.5 mm somewhere)."""
+    plateau, notch = plateaus[meniscus.compartment], -1.0 if meniscus.compartment == "lateral" else 1.0
+    ceiling = femoral_ceiling(femoral)
+    capped, _, _ = rim_meniscus(meniscus, *plateau, notch_direction=notch, ceiling=ceiling)
+    free, _, _ = rim_meniscus(meniscus, *plateau, notch_direction=notch)
+    over = ceiling(capped[:, [0, 2]])
+    assert np.all(np.isnan(over) | (capped[:, 1] <= over + 1e-9))
+    assert np.any(free[:, 1] > capped[:, 1] + 0.5)

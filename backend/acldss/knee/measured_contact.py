@@ -62,6 +62,32 @@ def _distance_to(points: np.ndarray, surface: tuple[np.ndarray, np.ndarray]) -> 
     return np.sqrt(squared)
 
 
+def femoral_ceiling(femoral: tuple[np.ndarray, np.ndarray]):
+    """The height (y, mm) of the femoral cartilage's lowest surface over tibia-frame (x, z)
+    points at the reference pose (NaN where a vertical line misses it): the room a meniscus has."""
+    corners = femoral[0][femoral[1]]  # (F, 3, 3)
+    flat = corners[:, :, [0, 2]]
+    reach = np.linalg.norm(flat - flat.mean(axis=1, keepdims=True), axis=2).max()
+    tree = cKDTree(flat.mean(axis=1))
+
+    def ceiling(xz: np.ndarray) -> np.ndarray:
+        height = np.full(len(xz), np.nan)
+        for i, near in enumerate(tree.query_ball_point(xz, reach)):
+            a, b, c = (flat[near, k] for k in range(3))
+            v0, v1, v2 = b - a, c - a, xz[i] - a
+            det = v0[:, 0] * v1[:, 1] - v0[:, 1] * v1[:, 0]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = (v2[:, 0] * v1[:, 1] - v2[:, 1] * v1[:, 0]) / det
+                v = (v0[:, 0] * v2[:, 1] - v0[:, 1] * v2[:, 0]) / det
+            inside = (u >= 0) & (v >= 0) & (u + v <= 1)
+            if inside.any():
+                y = corners[near][inside][:, :, 1]
+                height[i] = (y[:, 0] + u[inside] * (y[:, 1] - y[:, 0]) + v[inside] * (y[:, 2] - y[:, 0])).min()
+        return height
+
+    return ceiling
+
+
 def posterior_condyle_centres(cartilage: np.ndarray) -> np.ndarray:
     """(2,3) mm: the centres of the spheres fitted (least squares) to the femoral cartilage
     behind the femur frame's origin, medial (z < 0) and lateral: the condyles' flexion facets,
@@ -96,7 +122,8 @@ def measured_contact(contact: Contact) -> ContactSurface:
     for meniscus in s.menisci:
         k = COMPARTMENTS.index(meniscus.compartment)
         plateau = plateau_mesh(tibial, compartment == k)
-        vertices, triangles, height = rim_meniscus(meniscus, *plateau, notch_direction=-1.0 if k == 1 else 1.0)
+        vertices, triangles, height = rim_meniscus(meniscus, *plateau, notch_direction=-1.0 if k == 1 else 1.0,
+                                                   ceiling=femoral_ceiling(femoral))
         corners = vertices[triangles]
         horn = foundation_modulus(meniscus.youngs_modulus_mpa * 1e6, contact.poisson_ratio)
         faces.append((corners.mean(axis=1), 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0],

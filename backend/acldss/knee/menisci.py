@@ -47,11 +47,15 @@ def _surface_height(vertices: np.ndarray):
     return height
 
 
-def rim_meniscus(meniscus: RimMeniscus, vertices: np.ndarray, faces: np.ndarray, notch_direction: float
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rim_meniscus(meniscus: RimMeniscus, vertices: np.ndarray, faces: np.ndarray, notch_direction: float,
+                 ceiling=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(vertices mm, faces, each face's foundation thickness mm) of the meniscus' top surface
     on the plateau whose cartilage is (``vertices``, ``faces``), tibia frame; the notch lies
-    towards ``notch_direction`` (+1: +z) of the plateau."""
+    towards ``notch_direction`` (+1: +z) of the plateau.  ``ceiling`` (tibia-frame x, z points
+    to the height of the femur's surface over each, NaN where there is none) caps the wedge:
+    a meniscus fills the gap between the bones at the reference pose (as in an MRI), and a
+    wedge of the published height standing into the condyle would lift the femur off the
+    plateau and stretch every ligament."""
     rim = _outline(vertices, faces)
     centre = vertices[:, [0, 2]].mean(axis=0)
     offsets = rim[:, [0, 2]] - centre
@@ -79,6 +83,9 @@ def rim_meniscus(meniscus: RimMeniscus, vertices: np.ndarray, faces: np.ndarray,
         xz = along + outward * (meniscus.extrusion_mm - r * width)[:, None]
         under = seat if r == 0.0 else surface(xz)
         rise = (1.0 - r) * height  # tapering from the peripheral height to nothing at the free edge
+        if ceiling is not None:
+            room = ceiling(xz) - under
+            rise = np.where(np.isnan(room), rise, np.clip(room, 0.0, rise))
         points.append(np.column_stack([xz[:, 0], under + rise, xz[:, 1]]))
         thickness_at.append(np.maximum(rise, MIN_HEIGHT_MM))
     grid = np.array(points)  # (radial, arc, 3)

@@ -477,11 +477,11 @@ def loads_spec(text: str, origin: str = "<model>") -> KneeSpec:
     return parse_spec(data, origin)
 
 
-def write_spec(spec: KneeSpec, path: str | Path) -> None:
-    """Write a model file; written to a temporary file first, so an existing file is
-    either replaced whole or left as it was."""
+def write_spec(spec: KneeSpec, path: str | Path, comment: str = "") -> None:
+    """Write a model file (``comment``'s lines first, each as a TOML comment); written to a
+    temporary file first, so an existing file is either replaced whole or left as it was."""
     path = Path(path)
-    text = dumps_spec(spec)
+    text = "".join(f"# {line}".rstrip() + "\n" for line in comment.splitlines()) + dumps_spec(spec)
     temporary = path.with_name(path.name + ".tmp")
     temporary.write_text(text)
     temporary.replace(path)

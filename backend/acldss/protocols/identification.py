@@ -20,7 +20,15 @@ from scipy.optimize import least_squares
 
 from ..knee.equilibrium import ConvergenceError
 from ..knee.forces import evaluate
-from ..knee.model import KneeModel, acl_deficient, bundle_indices, with_bundle_parameters
+from ..knee.model import (
+    KneeModel,
+    acl_deficient,
+    bundle_indices,
+    meniscus_modulus_mpa,
+    with_bundle_parameters,
+    with_meniscus_modulus,
+    without,
+)
 from .corpus import Row
 from .pivot_shift import combined_load
 from .plausibility import without_tone
@@ -40,7 +48,9 @@ OFFSET_BOUNDS = (-0.25, 0.15)
 STEP = 0.005  # strain: the finite-difference step of the fit's Jacobian
 # A reading the knee cannot give (it gives way under the load) counts this many SDs off.
 GAVE_WAY_SDS = 10.0
-STATES = {"intact": lambda knee: knee, "acl_deficient": acl_deficient}
+STATES = {"intact": lambda knee: knee, "acl_deficient": acl_deficient,
+          "acl_am_bundle_deficient": lambda knee: without(knee, "aACL"),
+          "acl_pl_bundle_deficient": lambda knee: without(knee, "pACL")}
 BUNDLE_FORCE = {"acl_am_bundle_force": "aACL", "acl_pl_bundle_force": "pACL"}
 ROTATION_TESTS = {"internal_rotation": "internal_rotation", "external_rotation": "external_rotation"}
 
@@ -102,19 +112,49 @@ def predict(knee: KneeModel, row: Row, guess=None) -> Prediction:
     return Prediction(_reading(model, row, q0, poses[-1]), (q0, poses))
 
 
-def group_strains(knee: KneeModel) -> dict[str, np.ndarray]:
-    """Each group's strands' reference strains (the prior the offsets move)."""
-    groups: dict[str, list[float]] = {}
-    for bundle in knee.spec.ligaments:
-        groups.setdefault(bundle.group or bundle.name, []).append(bundle.reference_strain)
-    return {group: np.array(strains) for group, strains in groups.items()}
-
-
 def with_offsets(knee: KneeModel, offsets: dict[str, float]) -> KneeModel:
     """The knee with each named group's reference strains moved by its offset."""
     chosen = [b for b in knee.spec.ligaments if (b.group or b.name) in offsets]
     return with_bundle_parameters(knee, [b.name for b in chosen], [b.stiffness_n for b in chosen],
                                   [b.reference_strain + offsets[b.group or b.name] for b in chosen])
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One free parameter: its name, the prior's SD about zero, the fit's bounds and
+    finite-difference step (all in the parameter's own unit)."""
+
+    name: str
+    prior_sd: float
+    bounds: tuple[float, float]
+    step: float
+
+    @property
+    def meniscal(self) -> bool:
+        return self.name == MENISCUS
+
+
+MENISCUS = "meniscal modulus"
+# The meniscal modulus is fitted as ln(E / E_file): a wedge on an elastic foundation stands in
+# for a meniscus' hoop tension, so its modulus is an effective one, known to within an order
+# of magnitude (FE models take 20-150 MPa; models/knee/reference/menisci): the prior's SD is
+# ln 10 and the bounds two decades either way.
+MENISCUS_PARAMETER = Parameter(MENISCUS, float(np.log(10.0)), (float(np.log(0.01)), float(np.log(100.0))), 0.05)
+
+
+def group_parameter(group: str) -> Parameter:
+    """A ligament group's reference-strain offset."""
+    return Parameter(group, PRIOR_SD, OFFSET_BOUNDS, STEP)
+
+
+def with_parameters(knee: KneeModel, parameters: list[Parameter], values) -> KneeModel:
+    """The knee with the parameters set: offsets on their groups, the meniscal modulus scaled."""
+    offsets = {p.name: float(v) for p, v in zip(parameters, values, strict=True) if not p.meniscal}
+    knee = with_offsets(knee, offsets)
+    for p, v in zip(parameters, values, strict=True):
+        if p.meniscal:
+            knee = with_meniscus_modulus(knee, meniscus_modulus_mpa(knee) * float(np.exp(v)))
+    return knee
 
 
 @dataclass
@@ -131,7 +171,8 @@ class RowResult:
 
 @dataclass
 class Identification:
-    offsets: dict[str, float]
+    values: dict[str, float]  # each parameter's fitted value (offsets in strain, the modulus as ln E/E_file)
+    knee: KneeModel  # the knee with them
     fitted: list[RowResult]
     held_out: list[RowResult]
     cost_evaluations: int
@@ -141,48 +182,70 @@ def _results(knee: KneeModel, rows: list[Row]) -> list[RowResult]:
     return [RowResult(row, predict(knee, row).value, *row_sd(row)) for row in rows]
 
 
-def identify(knee: KneeModel, fitted: list[Row], held_out: list[Row], groups: list[str],
-             max_evaluations: int = 40) -> Identification:
-    """The groups' offsets that fit ``fitted`` best (weighted least squares with the prior),
-    and both row sets' errors on the fitted knee."""
+def identify(knee: KneeModel, fitted: list[Row], held_out: list[Row], parameters: list[Parameter],
+             max_evaluations: int = 40, log=None) -> Identification:
+    """The parameters' values that fit ``fitted`` best (weighted least squares with their
+    priors), and both row sets' errors on the fitted knee; ``log`` (a callable) is told each
+    evaluation's parameters and cost, for a fit that runs for minutes."""
     refused = [(row, why) for row in fitted + held_out if (why := simulable(row))]
     if refused:
         row, why = refused[0]
         raise ValueError(f"{row.file}:{row.line}: cannot be simulated: {why}")
     guesses: dict[int, tuple] = {}
     sds = np.array([row_sd(row)[0] for row in fitted])
+    priors = np.array([p.prior_sd for p in parameters])
+    lower, upper = (np.array(b) for b in zip(*(p.bounds for p in parameters), strict=True))
 
     def residuals(x):
-        model = with_offsets(knee, dict(zip(groups, x, strict=True)))
+        model = with_parameters(knee, parameters, x)
         values = []
         for i, row in enumerate(fitted):
             p = predict(model, row, guesses.get(i))
             if p.guess is not None:
                 guesses[i] = p.guess
             values.append(row.mean + GAVE_WAY_SDS * sds[i] if p.value is None else p.value)
-        return np.concatenate([(np.array(values) - [r.mean for r in fitted]) / sds, np.asarray(x) / PRIOR_SD])
+        return np.concatenate([(np.array(values) - [r.mean for r in fitted]) / sds, np.asarray(x) / priors])
 
     last: dict[bytes, np.ndarray] = {}
 
     def cost(x):
         last.clear()
         last[np.asarray(x).tobytes()] = r = residuals(x)
+        if log is not None:
+            log(f"cost {0.5 * float(r @ r):.3f} at " + ", ".join(f"{p.name} {v:+.4f}" for p, v in zip(parameters, x,
+                                                                                                 strict=True)))
         return r
 
     def jacobian(x):
-        """Forward differences of a step large against the equilibrium's tolerance (scipy's
-        own steps, about 1e-8, fall inside it and read as a zero gradient)."""
+        """Forward differences of steps large against the equilibrium's tolerance (scipy's
+        own, about 1e-8, fall inside it and read as a zero gradient)."""
         r = last.get(np.asarray(x).tobytes())
         r = residuals(x) if r is None else r
         columns = []
-        for j in range(len(x)):
+        for j, parameter in enumerate(parameters):
             step = np.zeros(len(x))
-            step[j] = STEP if x[j] + STEP <= OFFSET_BOUNDS[1] else -STEP
+            step[j] = parameter.step if x[j] + parameter.step <= upper[j] else -parameter.step
             columns.append((residuals(x + step) - r) / step[j])
         return np.column_stack(columns)
 
-    solution = least_squares(cost, np.zeros(len(groups)), jac=jacobian, bounds=OFFSET_BOUNDS, x_scale=PRIOR_SD,
+    solution = least_squares(cost, np.zeros(len(parameters)), jac=jacobian, bounds=(lower, upper), x_scale=priors,
                              max_nfev=max_evaluations)
-    offsets = {g: float(v) for g, v in zip(groups, solution.x, strict=True)}
-    model = with_offsets(knee, offsets)
-    return Identification(offsets, _results(model, fitted), _results(model, held_out), int(solution.nfev))
+    model = with_parameters(knee, parameters, solution.x)
+    return Identification({p.name: float(v) for p, v in zip(parameters, solution.x, strict=True)}, model,
+                          _results(model, fitted), _results(model, held_out), int(solution.nfev))
+
+
+def held_out(row: Row) -> bool:
+    """The rows the fit never sees: Gabriel 2004's in-situ bundle forces (a quantity no fitted
+    row measures) and the in-vivo rotation of the ACL-deficient knee (Moewis 2016: what cutting
+    the ACL adds to internal rotation, which the fit is not told). Whole studies and whole
+    states are held out, since Lagae 2020's states are cut in sequence in the same knees."""
+    return row.file == "gabriel2004.csv" or (row.subjects == "in_vivo" and row.state == "acl_deficient")
+
+
+def knee_parameters(knee: KneeModel) -> list[Parameter]:
+    """What a measured knee leaves free: each ligament group's offset, and the meniscal
+    modulus where it has menisci."""
+    groups = sorted({b.group or b.name for b in knee.spec.ligaments})
+    menisci = knee.contact.meniscal is not None and bool(np.any(knee.contact.meniscal))
+    return [group_parameter(g) for g in groups] + ([MENISCUS_PARAMETER] if menisci else [])
