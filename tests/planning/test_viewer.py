@@ -236,3 +236,24 @@ def test_optimises_region_is_drawn_on_the_plateau(plan_result):
     assert latest(messages, "IcosphereMessage", "/tibia/optimum") is not None
     placed = latest(messages, "SetPositionMessage", "/tibia/optimum")
     assert np.allclose(placed["position"], v.scene.region([found.best.tibial_offset_mm])[0], atol=1e-9)
+
+
+def test_the_candidate_dropdown_lists_names_in_words_and_selects_by_them(viewer, plan_result):
+    client = ViserClient(viewer.port)
+    try:
+        messages = client.receive()
+        dropdown = next(m for m in messages if m["type"] == "GuiDropdownMessage")
+        options = list(dropdown["props"]["options"])
+        third = plan_result.candidates[2]
+        client.send({"type": "GuiUpdateMessage", "uuid": dropdown["uuid"], "updates": {"value": options[2]}})
+        client.receive(quiet_s=1.5)
+        chosen, panel = viewer.candidate_id, viewer.numbers.content
+    finally:
+        client.close()
+        viewer.select(plan_result.candidates[0].id)  # the module's viewer as the other tests expect it
+    # in the ranking's order, each its rank and its name in words, no code a person has to read
+    assert options == [f"{c.rank}. {c.name}" for c in plan_result.candidates]
+    assert dropdown["value"] == options[0]
+    assert not any(c.id in option for c in plan_result.candidates for option in options)
+    assert chosen == third.id  # chosen by its words, shown by its id
+    assert panel.startswith(f"**{third.name}** ({third.id}) — rank 3 of ")

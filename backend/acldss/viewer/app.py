@@ -25,6 +25,12 @@ VIEWS = {"Anterior": ((0.16, -0.015, 0.0), (0.0, 1.0, 0.0)),
 BONE_RGB, CARTILAGE_RGB, OPTIMUM_RGB = (230, 220, 200), (120, 170, 230), (47, 143, 91)
 
 
+def choice_label(candidate) -> str:
+    """A candidate as the dropdown lists it: its rank and its name in words (the code is the
+    id a person never has to read)."""
+    return f"{candidate.rank}. {candidate.name}"
+
+
 class PlanViewer:
     """One viser server showing one plan.  Bind it to 127.0.0.1: viser has no login."""
 
@@ -68,8 +74,9 @@ class PlanViewer:
             self._optimum(api)
         self.lines: dict[str, viser.LineSegmentsHandle] = {}
         gui = self.server.gui
-        ids = [c.id for c in self.scene.candidates]
-        self.dropdown = gui.add_dropdown("Candidate", ids, initial_value=self.candidate_id)
+        # a viser option is its own value: the words, ranked (so each is unique), mapped back to the id
+        self.choices = {choice_label(c): c.id for c in self.scene.candidates}
+        self.dropdown = gui.add_dropdown("Candidate", tuple(self.choices), initial_value=next(iter(self.choices)))
         self.slider = gui.add_slider("Flexion (deg)", *FLEXION_RANGE_DEG, step=1.0, initial_value=self.flexion_deg)
         self.play = gui.add_button("Play flexion-extension")
         self.intact = gui.add_checkbox("Show the intact knee", initial_value=False)
@@ -83,7 +90,7 @@ class PlanViewer:
             {"label": "intact aACL (%)", "stroke": "blue"}),
             title="Strain against flexion", scales={"x": {"time": False}},
             axes=({"label": "flexion (°)"}, {"label": "strain (%)"}), aspect=1.6)
-        self.dropdown.on_update(lambda _: self.select(self.dropdown.value))
+        self.dropdown.on_update(lambda _: self.select(self.choices[self.dropdown.value]))
         self.slider.on_update(lambda _: self.pose(self.slider.value))
         self.intact.on_update(lambda _: self.pose(self.flexion_deg))
         self.force.on_update(lambda _: (self._lachman(), self.pose(self.flexion_deg)))
