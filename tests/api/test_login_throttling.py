@@ -1,33 +1,29 @@
-"""Log-in throttling and sessions over HTTP on started servers (api/throttle.py): failures
-count, not log-ins; a username is delayed, doubling to a cap, never locked, and a stranger's
-guessing does not keep its user out; the current-password check is on the same throttle;
-X-Forwarded-For is believed only from the proxies named (ACLDSS_TRUSTED_PROXIES or `acldss
-serve --forwarded-allow-ips`), by default from none; an unused log-in is refused after
-ACLDSS_SESSION_IDLE_MINUTES; a 422 never echoes a password."""
+"""Log-in throttling and sessions (api/throttle.py), in the test's process on SQLite and
+PostgreSQL, each client from an address of its own (as a trusted proxy's X-Forwarded-For
+would give it): failures count, not log-ins; a username is delayed, doubling to a cap,
+never locked, and a stranger's guessing does not keep its user out; the current-password
+check is on the same throttle; an unused log-in is refused after
+ACLDSS_SESSION_IDLE_MINUTES; a 422 never echoes a password.  Which X-Forwarded-For is
+believed, and the limits shared by several API processes, are
+tests/service/test_forwarded_for.py's."""
 
 import time
 from datetime import timedelta
 
 import httpx
 import pytest
-from acldss.db.models import AuditEntry, Token, TokenKind, as_utc, now
-from sqlalchemy import create_engine, select, update
+from acldss.db.models import Token, TokenKind, as_utc, now
+from in_process import in_process
+from sqlalchemy import select, update
 
-CAP_S = 4  # ACLDSS_LOGIN_MAX_DELAY_S of the trusting service
-
-
-def database(service):
-    return create_engine(service.env.get("ACLDSS_DATABASE_URL") or
-                         f"sqlite:///{service.env['ACLDSS_DATA_DIR']}/acldss.db")
+CAP_S = 4  # ACLDSS_LOGIN_MAX_DELAY_S
 
 
 @pytest.fixture(scope="module", params=["sqlite", "postgresql"])
-def trusting(request, start_service):
-    """A service behind a proxy on 127.0.0.1 (ACLDSS_TRUSTED_PROXIES): its X-Forwarded-For
-    names the client, so each test's clients have addresses of their own."""
-    return start_service(f"trusting-{request.param}", request.param, workers=0, ACLDSS_TRUSTED_PROXIES="127.0.0.1",
-                         ACLDSS_LOGIN_USER_FAILURES="3", ACLDSS_LOGIN_ADDRESS_FAILURES="6",
-                         ACLDSS_LOGIN_MAX_DELAY_S=str(CAP_S))
+def trusting(request, tmp_path_factory):
+    """The API with the limits these tests reach; each test's clients have addresses of their own."""
+    yield from in_process(tmp_path_factory.mktemp(request.param), request.param, ACLDSS_LOGIN_USER_FAILURES="3",
+                          ACLDSS_LOGIN_ADDRESS_FAILURES="6", ACLDSS_LOGIN_MAX_DELAY_S=str(CAP_S))
 
 
 @pytest.fixture(scope="module")
@@ -41,10 +37,8 @@ def account(admin: httpx.Client, username: str) -> int:
     return made.json()["id"]
 
 
-def log_in(service, username: str, password: str = "wrong-password!", address: str | None = None) -> httpx.Response:
-    headers = {"X-Forwarded-For": address} if address else {}
-    return httpx.post(f"{service.url}/api/v1/auth/token", data={"username": username, "password": password},
-                      headers=headers, timeout=60)
+def log_in(service, username: str, password: str = "wrong-password!", address: str = "127.0.0.1") -> httpx.Response:
+    return service.client(address=address).post("/api/v1/auth/token", data={"username": username, "password": password})
 
 
 def until(attempt, done, timeout_s: float = 60):
@@ -93,8 +87,7 @@ def test_the_current_password_check_is_throttled_with_the_log_ins(trusting, trus
     account(trusting_admin, "dr-pw")
     here = "10.3.0.1"
     token = log_in(trusting, "dr-pw", "a-long-password", here).json()["access_token"]
-    me = httpx.Client(base_url=trusting.url, timeout=60,
-                      headers={"Authorization": f"Bearer {token}", "X-Forwarded-For": here})
+    me = trusting.client({"Authorization": f"Bearer {token}"}, address=here)
 
     def change(current: str):
         return me.post("/api/v1/users/me/password", json={"current_password": current,
@@ -110,8 +103,8 @@ def test_an_unused_log_in_is_refused_and_an_api_key_is_not(trusting, trusting_ad
     uid = account(trusting_admin, "dr-idle")
     session = trusting.login("dr-idle")
     key = session.post("/api/v1/auth/api-keys", json={"name": "nightly"}).json()["access_token"]
-    script = httpx.Client(base_url=trusting.url, headers={"Authorization": f"Bearer {key}"})
-    engine = database(trusting)
+    script = trusting.client({"Authorization": f"Bearer {key}"})
+    engine = trusting.database()
 
     def unused_for(minutes: float) -> None:
         with engine.begin() as connection:
@@ -139,42 +132,10 @@ def test_a_422_never_echoes_a_password(trusting, trusting_admin):
         trusting_admin.post("/api/v1/users", json={"username": "dr-short", "password": "tiny-secret"}),
         me.post("/api/v1/users/me/password", json={"current_password": "a-long-password", "new_password": "tiny-secret"}),
         me.post("/api/v1/users/me/password", json={"current_password": "my-current-secret"}),  # new one missing
-        httpx.post(f"{trusting.url}/api/v1/auth/token", data={"username": "dr-echo", "password": "form-secret",
-                                                              "grant_type": "not-password"}),
+        trusting.client().post("/api/v1/auth/token", data={"username": "dr-echo", "password": "form-secret",
+                                                           "grant_type": "not-password"}),
     ]
     for answer in answers:
         assert answer.status_code == 422, answer.text
         assert not any(secret in answer.text for secret in ("tiny-secret", "my-current-secret", "form-secret")), answer.text
         assert all("loc" in error and "msg" in error for error in answer.json()["detail"])  # still says what is wrong
-
-
-@pytest.fixture(scope="module")
-def untrusting(start_service):
-    return start_service("untrusting", workers=0, ACLDSS_LOGIN_ADDRESS_FAILURES="3")
-
-
-def test_a_forwarded_for_header_is_not_believed_by_default(untrusting):
-    """uvicorn believes X-Forwarded-For from 127.0.0.1 unless told otherwise: any local client
-    (or one the proxy passes through) would be a new address at each guess."""
-    assert [log_in(untrusting, f"guess-{i}", address=f"203.0.113.{i}").status_code for i in range(3)] == [401] * 3
-    assert retry_after(log_in(untrusting, "guess-9", address="203.0.113.99")) > 0
-    engine = database(untrusting)
-    with engine.connect() as connection:
-        addresses = connection.scalars(select(AuditEntry.address).where(AuditEntry.outcome == "failed")).all()
-    engine.dispose()
-    assert addresses == ["127.0.0.1"] * 3
-
-
-@pytest.fixture(scope="module")
-def flagged(start_service):
-    """`acldss serve --forwarded-allow-ips 127.0.0.1`: the proxy named on the command line."""
-    svc = start_service("flagged", workers=None, ACLDSS_LOGIN_ADDRESS_FAILURES="2")
-    svc.serve(workers=0, api_workers=1, options=("--forwarded-allow-ips", "127.0.0.1"))
-    return svc
-
-
-def test_serve_names_the_proxies_whose_forwarded_for_it_believes(flagged):
-    assert [log_in(flagged, f"guess-{i}", address="198.51.100.1").status_code for i in range(2)] == [401] * 2
-    assert retry_after(log_in(flagged, "guess-2", address="198.51.100.1")) > 0
-    assert log_in(flagged, "guess-3", address="198.51.100.2").status_code == 401  # another client of the proxy
-
