@@ -23,6 +23,8 @@ BELOW = {
                      "gait", "jobs", "db", "config"},
 }
 BELOW["demo"] = BELOW["api"] | {"api"}  # beside the command line: it seeds the service through the API
+BELOW = {layer: below | {"resources"} for layer, below in BELOW.items()}  # where the package's own files are
+BELOW["resources"] = set()
 
 
 def imported_layers(source: str, parts: tuple[str, ...]) -> set[str]:
