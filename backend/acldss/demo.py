@@ -25,6 +25,8 @@ from pathlib import Path
 
 import httpx
 
+from .resources import EXAMPLES as EXAMPLE_FILES
+
 MARKER = ".acldss-demo"  # what makes a folder a demo folder (and the only kind --reset removes)
 DEFAULT_FOLDER = "var-demo"
 USERNAME = "demo"
@@ -93,15 +95,12 @@ def demo_clinician() -> tuple[int, str | None]:
 
 
 def examples_folder(given: str | None = None) -> Path:
-    """The example files: ``given``, else the package's copy, else the source checkout's."""
-    package = Path(__file__).resolve().parent
-    candidates = [Path(given)] if given else [package / "data" / "examples", package.parent.parent / "examples"]
-    for folder in candidates:
-        if all((folder / name).is_file() for _, name in EXAMPLES):
-            return folder.resolve()
+    """The example files: ``given``, else the package's own (resources.EXAMPLES)."""
+    folder = Path(given) if given else EXAMPLE_FILES
+    if all((folder / name).is_file() for _, name in EXAMPLES):
+        return folder.resolve()
     wanted = ", ".join(name for _, name in EXAMPLES)
-    raise ValueError(f"examples: no folder with {wanted} at {' or '.join(map(str, candidates))}: give --examples, "
-                     "the repository's examples/ folder")
+    raise ValueError(f"examples: no folder with {wanted} at {folder}: give --examples, the repository's examples/ folder")
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,8 @@
 """Where the package's own files are, so that a wheel installed anywhere finds what a checkout does.
 
-The model files, the web app and the migrations ship inside the package as package data,
-``acldss/data`` (pyproject.toml): in a checkout its entries are links to the project's
-``models/``, ``frontend/`` and ``migrations/``, in a wheel copies of them.  Nothing else in the
+The model files, the web app, the migrations and the examples ship inside the package as
+package data, ``acldss/data`` (pyproject.toml): in a checkout its entries are links to the
+project's ``models/``, ``frontend/``, ``migrations/`` and ``examples/``, in a wheel copies of them.  Nothing else in the
 package reaches outside it; the shared test data beside a checkout is only the default of the
 settings that name such data (``checkout_shared``).
 """
@@ -19,6 +19,7 @@ if not isinstance(PACKAGE, Path):  # StaticFiles and alembic read folders, not a
 KNEE_MODELS = PACKAGE / "data" / "models" / "knee"  # the generic knees, their meshes, the published measurements
 FRONTEND = PACKAGE / "data" / "frontend"  # the clinician web app's static files
 MIGRATIONS = PACKAGE / "data" / "migrations"  # alembic's script folder
+EXAMPLES = PACKAGE / "data" / "examples"  # the example examinations acldss demo seeds
 
 
 def checkout_shared(name: str) -> Path | None:

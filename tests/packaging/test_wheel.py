@@ -25,7 +25,7 @@ from sqlalchemy import create_engine, text
 
 pytestmark = pytest.mark.slow
 
-DATA_FOLDERS = ("models", "frontend", "migrations")
+DATA_FOLDERS = ("models", "frontend", "migrations", "examples")
 INSTALL_TIMEOUT_S = 1800  # every dependency, from pip's cache or the package index
 
 
@@ -107,7 +107,7 @@ def test_the_wheel_ships_every_data_file(wheel, source):
     with zipfile.ZipFile(wheel) as archive:
         data = {name.removeprefix("acldss/data/") for name in archive.namelist() if name.startswith("acldss/data/")}
     expected = {name for name in source[1] if _shipped(name)}
-    assert {"models/knee/anatomic.toml", "frontend/index.html", "migrations/env.py"} <= expected
+    assert {"models/knee/anatomic.toml", "frontend/index.html", "migrations/env.py", "examples/exam-both-knees.json"} <= expected
     assert data == expected
 
 
