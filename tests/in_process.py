@@ -90,12 +90,13 @@ class QueueWorker:
 
     POLL_S = 0.05  # the queue's own poll: how soon a sent job starts
 
-    def __init__(self, huey):
+    def __init__(self, huey, run: bool = True):
         self.huey, self.storage = huey, huey.storage
         huey.storage = MemoryStorage(huey.name)
         self.stopping = threading.Event()
         self.thread = threading.Thread(target=self._work, name="acldss-test-worker", daemon=True)
-        self.thread.start()
+        if run:  # else the queue only holds what is sent
+            self.thread.start()
 
     def _work(self) -> None:
         while not self.stopping.is_set():
@@ -110,7 +111,8 @@ class QueueWorker:
 
     def stop(self) -> None:
         self.stopping.set()
-        self.thread.join(timeout=60)
+        if self.thread.is_alive():
+            self.thread.join(timeout=60)
         self.huey.storage = self.storage
 
 
@@ -131,10 +133,10 @@ def _stop_jobs(timeout_s: float = 120) -> None:
     raise AssertionError(f"jobs still running {timeout_s} s after they were cancelled")
 
 
-def in_process(folder: Path, backend: str = "sqlite", **environment):
+def in_process(folder: Path, backend: str = "sqlite", worker: bool = True, **environment):
     """A generator for a fixture: the in-process API on a new database in ``folder`` (or the
     PostgreSQL test database, emptied), with ``environment`` set while it lives; put back
-    afterwards."""
+    afterwards.  ``worker=False``: no job worker (sent jobs stay queued)."""
     from acldss.api.app import create_app
     from acldss.jobs.queue import HUEY
 
@@ -150,14 +152,14 @@ def in_process(folder: Path, backend: str = "sqlite", **environment):
         for cache in CACHES:
             cache.cache_clear()
         upgrade()
-        worker = QueueWorker(HUEY)
+        jobs = QueueWorker(HUEY, run=worker)
         try:
             yield InProcess(create_app(), backend)
         finally:
             try:
                 _stop_jobs()
             finally:
-                worker.stop()
+                jobs.stop()
                 db_session.engine().dispose()
                 for cache in CACHES:
                     cache.cache_clear()

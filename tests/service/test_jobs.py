@@ -1,9 +1,10 @@
-"""Jobs under failure: a killed worker, two workers racing, the database restarting, an API
-that dies between commit and enqueue, a job past its time limit, one user's batch beside
-another's job, per-user bounds; and the migrations against the models."""
+"""Jobs under failure, on real processes: a killed worker, two workers racing, the database
+restarting, an API that dies between commit and enqueue; and the migrations against the
+models.  Time limits, fairness and per-user bounds are tests/api/test_job_queue.py's."""
 
 import base64
 import json
+import signal
 import time
 
 import httpx
@@ -33,17 +34,17 @@ def database(service: Service):
                          or f"sqlite:///{service.env['ACLDSS_DATA_DIR']}/acldss.db")
 
 
-@pytest.fixture
-def bare(tmp_path):
-    """A server without workers (each test starts its own), a 2 s lease."""
-    svc = Service(environment(tmp_path, "sqlite", ACLDSS_LEASE_SECONDS="2"), free_port())
+@pytest.fixture(scope="module")
+def bare(tmp_path_factory):
+    """A server without workers (each test starts its own and stops them), a 2 s lease."""
+    svc = Service(environment(tmp_path_factory.mktemp("bare"), "sqlite", ACLDSS_LEASE_SECONDS="2"), free_port())
     svc.serve(workers=0)
     yield svc
     svc.stop()
 
 
-def setup_patient(service: Service):
-    client = service.user("dr-k", "clinician")
+def setup_patient(service: Service, username: str = "dr-k"):
+    client = service.user(username, "clinician")
     pid = client.post("/api/v1/patients", json=PATIENT).json()["id"]
     assert client.post(f"/api/v1/patients/{pid}/lachman-tests", json=INJURED).status_code == 201
     return client, pid
@@ -51,8 +52,9 @@ def setup_patient(service: Service):
 
 def test_a_killed_worker_loses_no_job(bare):
     client, pid = setup_patient(bare)
-    # 24 starts: several seconds of work, so the kill lands mid-calibration on a fast engine too
-    job_url = client.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 24}).json()["status_url"]
+    # 8 starts: seconds of work after the first is done, so the kill lands mid-calibration on a
+    # fast engine too (the job's status just after the kill says it did)
+    job_url = client.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 8}).json()["status_url"]
     first = bare.start("worker", "--workers", "1")
     running = wait_for(client, job_url, until=("running",))
     deadline = time.monotonic() + 120
@@ -61,8 +63,9 @@ def test_a_killed_worker_loses_no_job(bare):
         time.sleep(0.1)
     bare.kill(first)  # SIGKILL, mid-calibration
     assert client.get(job_url).json()["status"] == "running"  # its lease has not run out yet
-    bare.start("worker", "--workers", "1")
+    second = bare.start("worker", "--workers", "1")
     job = wait_for(client, job_url)
+    bare.kill(second, signal.SIGTERM)  # the server's next test starts workers of its own
     assert job["status"] == "succeeded" and job["attempts"] == running["attempts"] + 1
     engine = database(bare)
     with engine.connect() as connection:
@@ -71,7 +74,7 @@ def test_a_killed_worker_loses_no_job(bare):
 
 
 def test_two_workers_never_run_a_job_twice(bare):
-    client, pid = setup_patient(bare)
+    client, pid = setup_patient(bare, "dr-two")
     # calibrations, not single simulations: each takes long enough that the first worker cannot
     # drain the queue before the second has started
     urls = [client.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 4, "seed": i}).json()["status_url"]
@@ -79,12 +82,13 @@ def test_two_workers_never_run_a_job_twice(bare):
     bare.start("worker", "--workers", "1")
     bare.start("worker", "--workers", "1")
     jobs = [wait_for(client, url) for url in urls]
+    owner = client.get("/api/v1/users/me").json()["id"]
     assert all(j["status"] == "succeeded" for j in jobs)
     assert all(j["attempts"] == 1 for j in jobs)  # every claim is an execution: one each
     engine = database(bare)
     with engine.connect() as connection:
-        assert connection.scalar(select(func.count()).select_from(Result)) == 16
-        workers = connection.scalars(select(Job.worker_id)).all()
+        assert connection.scalar(select(func.count()).select_from(Result).join(Job).where(Job.owner_id == owner)) == 16
+        workers = connection.scalars(select(Job.worker_id).where(Job.owner_id == owner)).all()
     engine.dispose()
     assert len({w.rsplit(":", 1)[0] for w in workers}) == 2  # both workers took jobs
 
@@ -169,90 +173,6 @@ def test_a_job_committed_but_never_enqueued_runs_once(tmp_path):
     finally:
         workers.stop()
         engine.dispose()
-
-
-def test_a_job_past_its_time_limit_fails_saying_so(tmp_path):
-    svc = Service(environment(tmp_path, "sqlite", ACLDSS_TIME_LIMIT_CALIBRATION_S="1"), free_port())
-    svc.serve(workers=1)
-    try:
-        client, pid = setup_patient(svc)
-        job = wait_for(client, client.post(f"/api/v1/patients/{pid}/calibrations",
-                                           json={"starts": 24}).json()["status_url"])
-        assert job["status"] == "failed" and job["attempts"] == 1
-        assert "time limit" in job["error"] and "ACLDSS_TIME_LIMIT_CALIBRATION_S" in job["error"]
-    finally:
-        svc.stop()
-
-
-def test_one_users_big_batch_does_not_starve_anothers_job(tmp_path):
-    """200 simulations of one user queued before another user's one: with two places on the
-    queue, the other user's job waits only for the jobs already on the queue and the one
-    running (three), not for the 200, and finishes while most of them still wait."""
-    svc = Service(environment(tmp_path, "sqlite", ACLDSS_WORKERS="1", ACLDSS_DISPATCH_AHEAD="2"), free_port())
-    svc.serve(workers=1)
-    try:
-        busy, pid = setup_patient(svc)
-        other = svc.user("dr-other", "clinician")
-        other_pid = other.post("/api/v1/patients", json={**PATIENT, "code": "OTHER"}).json()["id"]
-        generic = {"model": "generic", "forces_n": [10.0 * k for k in range(20)]}  # 20 levels: ~0.1 s a job
-        batch = [busy.post(f"/api/v1/patients/{pid}/simulations", json=generic).json()["job_id"] for _ in range(200)]
-        single = wait_for(other, other.post(f"/api/v1/patients/{other_pid}/simulations",
-                                            json=generic).json()["status_url"])
-        assert single["status"] == "succeeded"
-        engine = database(svc)
-        with engine.connect() as connection:
-            created, finished = connection.execute(select(Job.created_at, Job.finished_at)
-                                                   .where(Job.id == single["id"])).one()
-            batch_done = [row.finished_at for row in connection.execute(
-                select(Job.finished_at).where(Job.id.in_(batch), Job.finished_at.is_not(None)))]
-        engine.dispose()
-        overtaken_by = sum(created < t <= finished for t in batch_done)
-        assert overtaken_by <= 3, overtaken_by  # two waiting on the queue and one running
-        assert sum(t <= finished for t in batch_done) < 100  # most of the 200 were still waiting
-    finally:
-        svc.stop()
-
-
-def test_a_second_users_short_job_finishes_while_the_first_users_long_jobs_run(tmp_path):
-    """With the defaults (one worker: two jobs on the queue, one per user), a clinician's
-    Lachman finishes while another's six long calibrations are still running or waiting."""
-    svc = Service(environment(tmp_path, "sqlite"), free_port())
-    svc.serve(workers=1)
-    try:
-        busy, pid = setup_patient(svc)
-        other = svc.user("dr-other", "clinician")
-        other_pid = other.post("/api/v1/patients", json={**PATIENT, "code": "OTHER"}).json()["id"]
-        long_jobs = [busy.post(f"/api/v1/patients/{pid}/calibrations", json={"starts": 24}).json()["status_url"]
-                     for _ in range(6)]
-        wait_for(busy, long_jobs[0], until=("running",))
-        short = wait_for(other, other.post(f"/api/v1/patients/{other_pid}/simulations",
-                                           json={"model": "generic", "forces_n": [0.0, 67.0, 134.0]}).json()["status_url"])
-        assert short["status"] == "succeeded"
-        unfinished = [busy.get(url).json()["status"] for url in long_jobs]
-        assert sum(s in ("queued", "running") for s in unfinished) >= 4, unfinished
-        for url in long_jobs:  # the rest are not this test's: cancelled, so the server stops at once
-            busy.post(url.rstrip("/") + "/cancel")
-    finally:
-        svc.stop()
-
-
-def test_a_users_jobs_are_bounded(tmp_path):
-    svc = Service(environment(tmp_path, "sqlite", ACLDSS_USER_MAX_JOBS="2"), free_port())
-    svc.serve(workers=0)  # nothing runs: the jobs stay queued
-    try:
-        client, pid = setup_patient(svc)
-        for seed in range(2):
-            assert client.post(f"/api/v1/patients/{pid}/calibrations", json={"seed": seed}).status_code == 202
-        refused = client.post(f"/api/v1/patients/{pid}/calibrations", json={"seed": 9})
-        assert refused.status_code == 429 and int(refused.headers["retry-after"]) > 0
-        assert "2 jobs queued or running" in refused.json()["detail"]
-        batch = client.post("/api/v1/reports/batch", json={"patients": [{**PATIENT, "lachman_tests": [INJURED]}]})
-        assert batch.status_code == 429
-        first = client.get(f"/api/v1/patients/{pid}/calibrations").json()["items"][0]
-        assert client.post(f"/api/v1/jobs/{first['job_id']}/cancel").status_code in (200, 202)
-        assert client.post(f"/api/v1/patients/{pid}/calibrations", json={"seed": 9}).status_code == 202
-    finally:
-        svc.stop()
 
 
 @pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
