@@ -11,6 +11,8 @@ from in_process import in_process
 from service import INJURED, PATIENT, SMALL_PLAN, wait_for
 from sqlalchemy import func, select
 
+pytestmark = pytest.mark.slow  # a calibration, plans and a report batch on the walk
+
 
 @pytest.fixture(scope="module")
 def service(tmp_path_factory):

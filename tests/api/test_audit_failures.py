@@ -83,6 +83,7 @@ def test_a_wrong_current_password_is_audited(service, admin, engine):
     assert refusals(engine, user_id=uid, outcome="failed") == [("update", "password", str(uid), None, "failed")]
 
 
+@pytest.mark.slow  # a calibrated, planned patient
 def test_another_clinicians_objects_are_not_found_and_audited(service, admin, planned, engine):
     owner, pid, plan_id = planned
     test_id = owner.get(f"/api/v1/patients/{pid}/exam-tests").json()["items"][0]["id"]

@@ -302,6 +302,7 @@ def test_an_admins_rename_to_a_taken_code_is_a_conflict(service, admin, clinicia
     assert clinician.get(f"/api/v1/patients/{first['id']}").json()["code"] == "RENAME-1"
 
 
+@pytest.mark.slow  # 60 log-ins, each hashed
 def test_log_ins_per_client_address_are_limited_last(service):
     """Last in the module: it spends the address's allowance (ACLDSS_LOGIN_ADDRESS_ATTEMPTS)."""
     answers = [log_in(service, f"guess-{i}") for i in range(60)]

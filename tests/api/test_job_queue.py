@@ -6,10 +6,13 @@ that dies before enqueueing are tests/service/test_jobs.py's."""
 
 from contextlib import contextmanager
 
+import pytest
 from acldss.db.models import Job
 from in_process import in_process
 from service import INJURED, PATIENT, wait_for
 from sqlalchemy import select
+
+pytestmark = pytest.mark.slow  # calibrations and 200 simulations through the queue
 
 api = contextmanager(in_process)
 

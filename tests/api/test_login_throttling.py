@@ -56,6 +56,7 @@ def retry_after(answer: httpx.Response) -> int:
     return int(answer.headers["retry-after"])
 
 
+@pytest.mark.slow  # 14 log-ins, each hashed
 def test_an_address_is_limited_by_its_failures_not_its_log_ins(trusting, trusting_admin):
     account(trusting_admin, "dr-busy")
     proxy_client = "10.1.0.1"
@@ -65,6 +66,7 @@ def test_an_address_is_limited_by_its_failures_not_its_log_ins(trusting, trustin
     assert log_in(trusting, "dr-busy", "a-long-password", "10.1.0.2").status_code == 200  # its neighbour is not
 
 
+@pytest.mark.slow  # it waits out delays of 2 and 4 s
 def test_a_strangers_failures_delay_a_user_and_never_lock_them_out(trusting, trusting_admin):
     account(trusting_admin, "dr-target")
     stranger, own = "10.2.0.66", "10.2.0.1"

@@ -20,6 +20,8 @@ from acldss.planning.explore import Position, what_if
 from in_process import in_process
 from service import clinician_made_by, planned_patient, wait_for
 
+pytestmark = pytest.mark.slow  # a calibrated, planned patient; optimise and uncertainty jobs
+
 PATIENT = {"code": "WHATIF-1", "birth_year": 1990, "sex": "male", "height_m": 1.80, "mass_kg": 80.0,
            "injured_side": "right"}
 INJURED = {"device": "KT-1000", "flexion_deg": 25, "knee": "injured", "date": "2026-12-01",
