@@ -2,11 +2,15 @@
 and the held-out rows' errors printed apart (protocols/identification.py says what is free,
 how it is weighted and what is held out).
 
-    python bench/identify.py [--shape-model FOLDER] [--evaluations 40] [--write models/knee/measured.toml]
+    python bench/identify.py [--shape-model FOLDER] [--evaluations 30] [--prior-sd 0.1] [--menisci]
+                             [--write models/knee/measured.toml]
 
-The knee is built afresh from the shape model (its own reference strains, the published menisci),
-so the offsets printed are from the shape model's strains, and ``--write`` writes that knee
-with them as the model file.
+The knee is built afresh from the shape model (its own reference strains), so the offsets
+printed are from the shape model's strains, and ``--write`` writes that knee with them as the
+model file. ``--menisci`` gives it the published menisci and fits their modulus too: on this
+knee the ACL-deficient drawer near extension then meets a fold at nearly every load step (the
+femur riding over the posterior horn), and one row's prediction takes minutes, so they are
+left out by default until the continuation handles it.
 """
 
 from __future__ import annotations
@@ -14,37 +18,39 @@ from __future__ import annotations
 import argparse
 import time
 from collections import Counter
+from dataclasses import replace
 
 import numpy as np
 from acldss.knee.measured import load_measured_knee, mesh_files, shape_model_folder
 from acldss.knee.measured_contact import MODELS_DIR
-from acldss.knee.measured_spec import measured_spec
+from acldss.knee.measured_spec import MENISCI, measured_spec
 from acldss.knee.model import compile_model
 from acldss.knee.schema import DEFAULT_MODEL, load_spec, write_spec
 from acldss.protocols.corpus import load_corpus
-from acldss.protocols.identification import MENISCUS, held_out, identify, knee_parameters, simulable
+from acldss.protocols.identification import MENISCUS, PRIOR_SD, held_out, identify, knee_parameters, simulable
 
 HEADER = """acldss measured adult right knee: the shape model's mean knee (Clouthier et al. 2019, built on the
 Lenhart 2015 knee's MRI geometry; GPL-3.0, NOTICE): its real bone and cartilage surfaces
 (meshes/ssm-mean/, MRI axes), all 56 of the Lenhart knee's tibiofemoral ligament strands at
 their nodes on those meshes (ACL am and pl, PCL al and pm, superficial, deep and posteromedial MCL,
 LCL, popliteofibular ligament, posterior capsule, iliotibial band), each in its surgeon's bundle
-(group), and menisci of published shape on the plateaus' rims. Contact: the femoral cartilage's
-distance field against the tibial cartilage's and the menisci's faces (knee/field_contact.py).
-Each group's reference strains are the shape model's plus one offset, and the meniscal modulus
-is one value, identified from the cadaver corpus (models/knee/reference) with part of it held
-out: written by `python bench/identify.py --write`, which prints the fitted and held-out errors.
+(group). Contact: the femoral cartilage's distance field against the tibial cartilage's faces
+(knee/field_contact.py). Each group's reference strains are the shape model's plus one offset,
+identified from the cadaver corpus (models/knee/reference) with part of it held out: written by
+`python bench/identify.py --write`, which prints the fitted and held-out errors. No menisci yet
+(`--menisci` adds the published ones and fits their modulus; see that bench's docstring).
 The tibial body, joint, patella, muscles and landmarks are the anatomic knee's (the same frames:
 femur_distal_r and tibia_proximal_r of lenhart2015.osim).
 Frames: femur (fixed, ground) and tibia frames coincide at the reference pose (all six
 coordinates zero). Axes x anterior, y superior, z lateral. Units are in the key names."""
 
 
-def fresh_knee(folder):
+def fresh_knee(folder, menisci: bool):
     """The mean knee from the shape model, as the model file is written (meshes beside it)."""
     meshes = {part: MODELS_DIR / "meshes" / "ssm-mean" / path.name for part, path in mesh_files(folder, "mean").items()}
     spec = measured_spec(load_measured_knee(folder, "mean"), load_spec(DEFAULT_MODEL), meshes,
-                         "measured adult right knee (shape-model mean)", relative_to=MODELS_DIR)
+                         "measured adult right knee (shape-model mean)", relative_to=MODELS_DIR,
+                         menisci=MENISCI if menisci else ())
     return compile_model(spec)
 
 
@@ -77,16 +83,18 @@ def report(label, results):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--shape-model")
-    parser.add_argument("--evaluations", type=int, default=40)
+    parser.add_argument("--evaluations", type=int, default=30)
+    parser.add_argument("--prior-sd", type=float, default=PRIOR_SD, help="the group offsets' prior SD (strain)")
+    parser.add_argument("--menisci", action="store_true")
     parser.add_argument("--write")
     args = parser.parse_args()
     folder = args.shape_model or shape_model_folder()
-    knee = fresh_knee(folder)
+    knee = fresh_knee(folder, args.menisci)
     corpus = load_corpus()
     reasons = Counter(why for row in corpus if (why := simulable(row)))
     rows = [row for row in corpus if simulable(row) is None]
     fitted, kept = [r for r in rows if not held_out(r)], [r for r in rows if held_out(r)]
-    parameters = knee_parameters(knee)
+    parameters = [replace(p, prior_sd=args.prior_sd) if not p.meniscal else p for p in knee_parameters(knee)]
     print(f"corpus: {len(corpus)} rows; {len(rows)} simulable, {len(fitted)} fitted, {len(kept)} held out")
     for why, count in reasons.most_common():
         print(f"  not simulable ({count}): {why}")

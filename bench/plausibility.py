@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import dataclass
 
 import numpy as np
 from acldss.config import gait_trial
 from acldss.gait.inverse_dynamics import Trial, knee_loads
 from acldss.gait.simulate import simulate_gait
-from acldss.knee.model import load_model
+from acldss.knee.model import bundle_indices, load_model
 from acldss.protocols.plausibility import ANGLES_DEG, PUBLISHED, figures, holds
 
 
@@ -64,9 +65,9 @@ def _walk(knee):
     body = knee.spec.reference_subject
     walk = simulate_gait(knee, knee_loads(Trial.in_directory(folder)).scaled(body.mass_kg, body.height_m))
     stance = [p for p in walk.points if p.phase == "stance"]
-    acl = [(p, p.ligaments["aACL"], p.ligaments["pACL"]) for p in stance]
+    acl = [(p, _bundle(knee, p, "aACL"), _bundle(knee, p, "pACL")) for p in stance]
     peak, a, b = max(acl, key=lambda t: t[1].force_max_n + t[2].force_max_n)
-    strain = max(stance, key=lambda p: max(p.ligaments["aACL"].strain_max, p.ligaments["pACL"].strain_max))
+    strain = max(acl, key=lambda t: max(t[1].strain_max, t[2].strain_max))
     early = [t for t in acl if t[0].percent_cycle <= 20.0]
     ep, ea, eb = max(early, key=lambda t: t[1].force_max_n + t[2].force_max_n)
     print(f"\nthe measured walk ({walk.points[0].time_s:.2f}-{walk.points[-1].time_s:.2f} s of the trial), scaled to "
@@ -77,11 +78,27 @@ def _walk(knee):
           f"{ep.percent_cycle:.0f} %")
     print(f"{'':52s} published: 303 N peak, early single stance (Shelburne, Pandy, Anderson & Torry 2004, "
           "J Biomech 37:797; a static-optimisation walk)")
-    worst = max(strain.ligaments["aACL"].strain_max, strain.ligaments["pACL"].strain_max)
-    print(f"{'ACL strain over stance, at most':52s} {worst * 100:6.1f} % at {strain.percent_cycle:.0f} % "
-          f"({strain.flexion_deg:.0f} deg)")
+    worst = max(strain[1].strain_max, strain[2].strain_max)
+    print(f"{'ACL strain over stance, at most':52s} {worst * 100:6.1f} % at {strain[0].percent_cycle:.0f} % "
+          f"({strain[0].flexion_deg:.0f} deg)")
     print(f"{'':52s} published: 13 +- 2 % in mid-stance near extension, in vivo (Taylor et al. 2013, "
           "J Biomech 46:478)")
+
+
+@dataclass
+class BundleInterval:
+    force_min_n: float
+    force_max_n: float
+    strain_max: float
+
+
+def _bundle(knee, point, name: str) -> BundleInterval:
+    """A surgeon's bundle at a gait instant: its one element, or its strands together (a measured
+    knee's aACL is ACLam1..6: forces summed, which bounds the bundle's interval from outside, and
+    the most strained strand's strain)."""
+    strands = [point.ligaments[knee.bundles.names[i]] for i in bundle_indices(knee, name)]
+    return BundleInterval(sum(s.force_min_n for s in strands), sum(s.force_max_n for s in strands),
+                          max(s.strain_max for s in strands))
 
 
 if __name__ == "__main__":

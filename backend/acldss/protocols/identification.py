@@ -40,10 +40,10 @@ from .stress import TESTS
 # corpus's stated SDs for translations (Lagae 2020: 1.4-5.0 mm) and of the printed +/- for
 # rotations (Moewis 2016: 1.4-4.0 deg); for in-situ forces, a quarter of Gabriel 2004's means.
 ASSUMED_SD = {"mm": 2.5, "deg": 2.5, "N": 20.0}
-# The prior on each group's offset: the shape model's reference strains are right to within
-# about this (an assumption: Lenhart 2015's own calibration moved reference strains by up to
-# 0.05), so a group no row constrains keeps them.
-PRIOR_SD = 0.05
+# The prior on each group's offset (an assumption): the shape model's reference strains differ
+# by up to 0.2 between the strands of one group (ACLam: -0.14 to -0.05; PCLal: -0.10 to +0.03),
+# so a group's own uncertainty is taken as half that; a group no row constrains keeps them.
+PRIOR_SD = 0.1
 OFFSET_BOUNDS = (-0.25, 0.15)
 STEP = 0.005  # strain: the finite-difference step of the fit's Jacobian
 # A reading the knee cannot give (it gives way under the load) counts this many SDs off.
