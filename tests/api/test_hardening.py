@@ -248,6 +248,7 @@ def test_an_unknown_username_costs_the_same_hash_as_a_known_one(service, admin):
     assert unknown > 0.5 * known, (unknown, known)  # without the dummy hash, ~25 times faster
 
 
+@pytest.mark.slow  # 20 log-ins, each hashed
 def test_failed_log_ins_per_username_are_limited_with_retry_after(service, admin):
     admin.post("/api/v1/users", json={"username": "dr-lock", "password": "a-long-password"})
     assert [log_in(service, "dr-lock").status_code for _ in range(5)] == [401] * 5  # ACLDSS_LOGIN_USER_FAILURES
