@@ -1,8 +1,9 @@
 """The API in the test's own process: ``create_app()`` behind FastAPI's TestClient, on a
 fresh SQLite database in a temporary folder (or the PostgreSQL test database, emptied),
-the queue in memory and one job worker in a thread of this process (``QueueWorker``).  For the tests of what the API
-answers; the process boundary (workers killed, deployment, the browser, the fuzzer, the
-viewer's own listener, websockets) keeps real servers (``service.Service``)."""
+the queue in memory and one job worker in a thread of this process (``QueueWorker``).
+For the tests of what the API answers; the process boundary (workers killed, deployment,
+the browser, the fuzzer, the viewer's own listener, websockets) keeps real servers
+(``service.Service``)."""
 
 from __future__ import annotations
 
