@@ -57,8 +57,9 @@ def test_the_page_marks_a_figure_outside_its_range(tmp_path, monkeypatch):
     import validation_figures
 
     figures = json.loads(COMMITTED.read_text())
-    key = next(iter(figures))
+    key = next(k for k, figure in figures.items() if figure["ok"])
     figures[key]["ok"] = False
+    holding = sum(figure["ok"] for figure in figures.values())
     path = tmp_path / "plausibility.json"
     path.write_text(json.dumps(figures))
     monkeypatch.setattr(validation_figures, "FIGURES", path)
@@ -67,7 +68,7 @@ def test_the_page_marks_a_figure_outside_its_range(tmp_path, monkeypatch):
         table = validation_figures.table()
     finally:
         validation_figures.figures.cache_clear()
-    assert table.startswith(f"{len(figures) - 1} of {len(figures)} figures lie within their published ranges.")
+    assert table.startswith(f"{holding} of {len(figures)} figures lie within their published ranges.")
     row = next(line for line in table.splitlines() if line.startswith(f"| `{key}` |"))
     assert "| **no** |" in row
-    assert sum("| yes |" in line for line in table.splitlines()) == len(figures) - 1
+    assert sum("| yes |" in line for line in table.splitlines()) == holding
