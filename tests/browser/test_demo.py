@@ -43,6 +43,7 @@ def test_the_demo_shows_a_newcomer_a_planned_patient(demo):
     password = demo.password()
     url = PASSWORD_LINE.search(demo.wait_for(PASSWORD_LINE, 0)).group(1)
     assert url == f"{demo.service.url}/"
+    demo.wait_ready()
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1024, "height": 768})
