@@ -100,10 +100,20 @@ class Prediction:
     guess: tuple | None  # the poses found, to start the next nearby knee from
 
 
-def predict(knee: KneeModel, row: Row, guess=None) -> Prediction:
-    """The knee's reading for ``row`` (a cadaver row on the knee without tone, an in-vivo
-    one with the knee's relaxed tone)."""
-    model = STATES[row.state](knee if row.subjects == "in_vivo" else without_tone(knee))
+def tested_knee(knee: KneeModel, row: Row) -> KneeModel:
+    """The knee as ``row`` tested it: a cadaver's without tone, a living one's with its
+    relaxed tone, cut as the row's state says."""
+    return STATES[row.state](knee if row.subjects == "in_vivo" else without_tone(knee))
+
+
+def predict(knee: KneeModel, row: Row, guess=None, tested: dict | None = None) -> Prediction:
+    """The knee's reading for ``row``; ``tested`` keeps the knees already made for rows of the
+    same subjects and state (recompiling one for every row is most of a fast row's cost)."""
+    tested = {} if tested is None else tested
+    key = (row.subjects, row.state)
+    if key not in tested:
+        tested[key] = tested_knee(knee, row)
+    model = tested[key]
     load_at, levels = _load(model, row)
     try:
         q0, poses = loaded_poses(model, row.flexion_deg, levels, load_at, guess)
@@ -179,7 +189,8 @@ class Identification:
 
 
 def _results(knee: KneeModel, rows: list[Row]) -> list[RowResult]:
-    return [RowResult(row, predict(knee, row).value, *row_sd(row)) for row in rows]
+    tested: dict = {}
+    return [RowResult(row, predict(knee, row, tested=tested).value, *row_sd(row)) for row in rows]
 
 
 def identify(knee: KneeModel, fitted: list[Row], held_out: list[Row], parameters: list[Parameter],
@@ -197,10 +208,10 @@ def identify(knee: KneeModel, fitted: list[Row], held_out: list[Row], parameters
     lower, upper = (np.array(b) for b in zip(*(p.bounds for p in parameters), strict=True))
 
     def residuals(x):
-        model = with_parameters(knee, parameters, x)
+        model, tested = with_parameters(knee, parameters, x), {}
         values = []
         for i, row in enumerate(fitted):
-            p = predict(model, row, guesses.get(i))
+            p = predict(model, row, guesses.get(i), tested)
             if p.guess is not None:
                 guesses[i] = p.guess
             values.append(row.mean + GAVE_WAY_SDS * sds[i] if p.value is None else p.value)
