@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from paths import ARTIFACTS
 
 # as root, headless, with no network of its own; WebGL (viser) on SwiftShader
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -36,3 +37,18 @@ def settled_picture(page, path: Path, crop=(slice(150, 650), slice(100, 650)), u
         assert time.monotonic() < deadline, f"the picture never settled: {path.name}"
         last = picture
         page.wait_for_timeout(250)
+
+
+def until(page, expression: str, timeout_s: float = 30) -> None:
+    """Polls ``expression`` from here: Playwright's wait_for_function evaluates it with eval in
+    the page, which the web app's Content-Security-Policy (rightly) forbids."""
+    deadline = time.monotonic() + timeout_s
+    while not page.evaluate(expression):
+        assert time.monotonic() < deadline, f"never true: {expression}"
+        page.wait_for_timeout(100)
+
+
+def screenshot(page, name: str) -> None:
+    """The whole page as tests/artifacts/<name>.png, for a person to look at after the run."""
+    ARTIFACTS.mkdir(exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)

@@ -13,7 +13,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import httpx
 from service import Service, environment, free_port
 
 PASSWORD_LINE = re.compile(r"log in at (\S+) as (\S+) with the password (\S+)  \(shown this once")
@@ -57,19 +56,6 @@ class Demo:
         """The end of what the demo wrote to stderr (the service's log), for a failure's message."""
         text = self.stderr.read_text(errors="replace") if self.stderr.exists() else ""
         return "\nstderr, last lines:\n" + "\n".join(text.splitlines()[-30:])
-
-    def wait_ready(self, timeout_s: float = 300) -> None:
-        """Until the service answers /readyz (the password is printed before it listens)."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            assert self.process.poll() is None, f"demo exited ({self.process.poll()}):\n" + "\n".join(self.lines) + self.errors()
-            try:
-                if httpx.get(f"{self.service.url}/readyz", timeout=2).status_code == 200:
-                    return
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.3)
-        raise AssertionError(f"the demo's service did not answer /readyz within {timeout_s:g} s" + self.errors())
 
     def password(self, timeout_s: float = 120) -> str:
         return PASSWORD_LINE.search(self.wait_for(PASSWORD_LINE, timeout_s)).group(3)

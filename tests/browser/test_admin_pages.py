@@ -5,12 +5,10 @@ A clinician sees neither page."""
 
 import csv
 import io
-import time
 from pathlib import Path
 
 import pytest
-from chromium import CHROMIUM_ARGS
-from paths import ARTIFACTS
+from chromium import CHROMIUM_ARGS, screenshot, until
 
 
 @pytest.fixture(scope="module")
@@ -47,16 +45,9 @@ def admin_page(browser, service):
     return page
 
 
-def until(page, expression: str, timeout_s: float = 30) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not page.evaluate(expression):
-        assert time.monotonic() < deadline, f"never true: {expression}"
-        page.wait_for_timeout(100)
-
 
 def shot(page, name):
-    ARTIFACTS.mkdir(exist_ok=True)
-    page.screenshot(path=str(ARTIFACTS / f"admin-{name}.png"), full_page=True)
+    screenshot(page, f"admin-{name}")
 
 
 def row_of(page, username):

@@ -5,9 +5,9 @@ viewer's link) shown once the local workers have calibrated and planned it."""
 import time
 
 import pytest
-from chromium import CHROMIUM_ARGS
+from acldss.demo import wait_ready
+from chromium import CHROMIUM_ARGS, screenshot
 from demo_service import PASSWORD_LINE, SEEDED_WITHIN_S, demo_service, start_demo
-from paths import ARTIFACTS
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +43,7 @@ def test_the_demo_shows_a_newcomer_a_planned_patient(demo):
     password = demo.password()
     url = PASSWORD_LINE.search(demo.wait_for(PASSWORD_LINE, 0)).group(1)
     assert url == f"{demo.service.url}/"
-    demo.wait_ready()
+    wait_ready(demo.service.url)  # the password is printed before the server listens
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1024, "height": 768})
@@ -66,8 +66,7 @@ def test_the_demo_shows_a_newcomer_a_planned_patient(demo):
         ranked = [r.get_attribute("data-id") for r in page.query_selector_all("#ranking-table tbody tr")]
         assert ranked[0] == plan["candidates"][0]["id"]
         assert ranked == [c["id"] for c in plan["candidates"][: len(ranked)]]
-        ARTIFACTS.mkdir(exist_ok=True)
-        page.screenshot(path=str(ARTIFACTS / "demo-plan.png"), full_page=True)
+        screenshot(page, "demo-plan")
 
         page.click("#open-viewer")
         page.wait_for_selector("#viewer-box iframe", timeout=60_000)

@@ -8,7 +8,7 @@ import re
 import time
 
 import pytest
-from chromium import CHROMIUM_ARGS
+from chromium import CHROMIUM_ARGS, screenshot, until
 from paths import ARTIFACTS
 from service import INJURED, PATIENT, planned_patient
 
@@ -50,17 +50,9 @@ def page(service, planned):
         browser.close()
 
 
-def until(page, expression: str, timeout_s: float = 30) -> None:
-    """Polls ``expression`` (the app's Content-Security-Policy forbids wait_for_function's eval)."""
-    deadline = time.monotonic() + timeout_s
-    while not page.evaluate(expression):
-        assert time.monotonic() < deadline, f"never true: {expression}"
-        page.wait_for_timeout(100)
-
 
 def shot(page, name):
-    ARTIFACTS.mkdir(exist_ok=True)
-    page.screenshot(path=str(ARTIFACTS / f"plan-page-{name}.png"), full_page=True)
+    screenshot(page, f"plan-page-{name}")
 
 
 def open_plan(page, service, planned):

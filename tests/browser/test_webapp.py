@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from chromium import CHROMIUM_ARGS
-from paths import ARTIFACTS, SHARED
+from chromium import CHROMIUM_ARGS, screenshot, until
+from paths import SHARED
 
 TRANSLATIONS = ["0", "3.3", "7.4", "9.0", "11.8"]
 
@@ -42,18 +42,9 @@ def plot_data(page, element_id):
     return page.evaluate("(id) => document.getElementById(id).data.map(t => ({x: t.x, y: t.y, z: t.z}))", element_id)
 
 
-def until(page, expression: str, timeout_s: float = 30) -> None:
-    """Polls ``expression`` from here: Playwright's wait_for_function evaluates it with eval in
-    the page, which the web app's Content-Security-Policy (rightly) forbids."""
-    deadline = time.monotonic() + timeout_s
-    while not page.evaluate(expression):
-        assert time.monotonic() < deadline, f"never true: {expression}"
-        page.wait_for_timeout(100)
-
 
 def shot(page, name):
-    ARTIFACTS.mkdir(exist_ok=True)
-    page.screenshot(path=str(ARTIFACTS / f"webapp-{name}.png"), full_page=True)
+    screenshot(page, f"webapp-{name}")
 
 
 def test_from_log_in_to_plan_result(service, page):
